@@ -109,8 +109,7 @@ def test_kalman_like_derivative_is_the_matrix_equation():
         S = M @ M.T + 0.1 * np.eye(3)
         e = np.concatenate([rng.normal(size=3), S[np.triu_indices(3)]])
         s, u = rng.normal(), rng.uniform(-1, 1)
-        de = np.empty(9)
-        kalman_like.derivative(p, e, s, u, 0.0, de)
+        de = np.array(kalman_like.rates(p, e, s, u, 0.0))
         A = a_matrix(u)
         S_dot = -0.7 * S - A.T @ S - S @ A + np.outer(C, C) + (0.7 + 2.0) * 0.05 * np.eye(3)
         z_dot = A @ e[:3] + np.array([0.0, 1.0, 0.0]) - np.linalg.solve(S, C) * (e[0] - s)
@@ -137,10 +136,8 @@ def _integrate_s(cfg, S0, u_of_t, t_end, breaks=(), n_eval=4001):
     _, p = cfg.pack(NORM)
 
     def rhs(t, y):
-        de = np.empty(9)
         e = np.concatenate([np.zeros(3), y])
-        kalman_like.derivative(p, e, 0.0, u_of_t(t), t, de)
-        return de[3:]
+        return np.array(kalman_like.rates(p, e, 0.0, u_of_t(t), t))[3:]
 
     ts = np.linspace(0.0, t_end, n_eval)
     edges = [0.0, *breaks, t_end]
@@ -319,8 +316,7 @@ def test_ekf_derivative_is_the_kalman_bucy_filter():
         X = M @ M.T + 0.1 * np.eye(3)
         e = np.concatenate([rng.normal(size=3), X[np.triu_indices(3)]])
         s, u = rng.normal(), rng.uniform(-1, 1)
-        de = np.empty(9)
-        ekf.derivative(p, e, s, u, 0.0, de)
+        de = np.array(ekf.rates(p, e, s, u, 0.0))
         P = ekf.covariance(p, e)
         A = a_matrix(u)
         ric = A @ P + P @ A.T + np.diag([0.0, q, q]) - np.outer(P[:, 0], P[0, :]) * ri

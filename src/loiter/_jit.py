@@ -38,6 +38,26 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(_cache_dir())
 
 
+def _prefer_512_bit_vectors() -> None:
+    """On a CPU with AVX-512, let LLVM vectorise with 512-bit registers.
+
+    LLVM's tuning for recent Intel cores prefers 256-bit vectors; the batch engine's loop over lanes
+    is latency-bound per vector, so twice the lanes per vector is 1.4x the throughput here
+    (benchmarks/batch.py). This sets numba's target features for the process (numba has no
+    per-function switch); a user who sets ``NUMBA_CPU_FEATURES`` or ``NUMBA_CPU_NAME`` keeps theirs.
+    """
+    if os.environ.get("NUMBA_CPU_FEATURES") or os.environ.get("NUMBA_CPU_NAME") or numba.config.CPU_FEATURES:
+        return
+    import llvmlite.binding as llvm
+
+    features = llvm.get_host_cpu_features()
+    if features.get("avx512f"):
+        numba.config.CPU_FEATURES = features.flatten() + ",-prefer-256-bit"
+
+
+_prefer_512_bit_vectors()
+
+
 def jit(func=None, *, hot: bool = True, **kwargs):
     """``numba.njit`` with loiter's defaults: cached, no fast-math (NaN checks must survive).
 
@@ -50,6 +70,7 @@ def jit(func=None, *, hot: bool = True, **kwargs):
     opts = {"cache": True, "nogil": True, "error_model": "numpy"}
     if hot:
         opts["_nrt"] = False
+        opts["forceinline"] = True
     opts.update(kwargs)
     if func is None:
         return lambda f: numba.njit(**opts)(f)

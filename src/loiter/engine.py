@@ -22,9 +22,15 @@ import types
 import numba
 import numpy as np
 from numba import prange
+from numba.core import types as nbtypes
+from numba.core.imputils import impl_ret_borrowed
+from numba.extending import intrinsic, overload
+from numba.np.arrayobj import make_array, populate_array
 from scipy.integrate import solve_ivp
 
-from . import observers, sensor, vehicle
+from . import observers, sensor, targets, vehicle
+from . import wind as wind_model
+from .guidance import base as law_base
 from .guidance import control as guidance_control
 from ._jit import jit
 from .targets import target_state
@@ -49,12 +55,23 @@ MET_FIELDS = ("settle_time", "final_radius_error", "final_reduced_distance", "fi
 N_MET = len(MET_FIELDS)
 
 
-@jit(inline="always")
-def derivative(t, y, dy, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
-    """Coupled-loop right-hand side at time ``t``, written into ``dy``.
+assert N_STATE == 15, "the tuple helpers below are written out for 15 state variables"
 
-    Returns ``(u, xt, yt, rho2)``: the commanded turn rate and the true moving-frame position and
-    squared range (paper eqs. 3, 6).
+#: runs integrated side by side by one thread: a group's active runs sit in lanes, the time loop is
+#: outside and the loop over lanes inside, so that the compiler vectorises across runs
+LANES = 16
+#: runs handed to one thread at a time (finished lanes are refilled from the group's queue)
+GROUP_MAX = 1024
+
+
+# --- the right-hand side ---------------------------------------------------------------------------
+
+@jit
+def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
+    """Coupled-loop right-hand side at time ``t`` for the state tuple ``y`` (``N_STATE`` numbers).
+
+    Returns ``(dy, u, xt, yt, rho2)``: the derivative tuple, the commanded turn rate and the true
+    moving-frame position and squared range (paper eqs. 3, 6).
     """
     xT, yT, vTx, vTy = target_state(tk, tp, t)
     px = y[IX] - xT
@@ -72,14 +89,100 @@ def derivative(t, y, dy, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, 
     z1, z2, z3 = observers.estimate(ek, ep, e, rho2, xt, yt)
     u = guidance_control(lk, lp, z1, z2, z3, xt, yt, c * rvx + sn * rvy, -sn * rvx + c * rvy, t)
     w, dw = vehicle.turn_rate(veh, u, y[IW])
-    dy[IX] = c + wx
-    dy[IY] = sn + wy
-    dy[ITH] = w
-    dy[IC] = -w * sn
-    dy[IS] = w * c
-    dy[IW] = dw
     s = rho2 if continuous else s_held
-    observers.derivative(ek, ep, e, s, w, t, dy[IE:])
+    de = observers.rates(ek, ep, e, s, w, t)
+    return (c + wx, sn + wy, w, -w * sn, w * c, dw) + de, u, xt, yt, rho2
+
+
+@jit
+def _axpy(y, a, k, n):
+    """``y + a k`` for state tuples, on the first ``n`` entries (the rest of ``y`` is kept: the
+    padding after the observer's own states costs nothing when ``n`` is a compile-time constant)."""
+    return (y[0] + a * k[0], y[1] + a * k[1], y[2] + a * k[2], y[3] + a * k[3], y[4] + a * k[4],
+            y[5] + a * k[5], y[6] + a * k[6] if n > 6 else y[6], y[7] + a * k[7] if n > 7 else y[7],
+            y[8] + a * k[8] if n > 8 else y[8], y[9] + a * k[9] if n > 9 else y[9],
+            y[10] + a * k[10] if n > 10 else y[10], y[11] + a * k[11] if n > 11 else y[11],
+            y[12] + a * k[12] if n > 12 else y[12], y[13] + a * k[13] if n > 13 else y[13],
+            y[14] + a * k[14] if n > 14 else y[14])
+
+
+@jit
+def _rk4(m, y, h6, k1, k2, k3, k4, n):
+    return y[m] + h6 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m]) if n > m else y[m]
+
+
+@jit
+def _rk4_sum(y, h6, k1, k2, k3, k4, n):
+    """``y + h/6 (k1 + 2 k2 + 2 k3 + k4)`` for state tuples, on the first ``n`` entries."""
+    return (_rk4(0, y, h6, k1, k2, k3, k4, n), _rk4(1, y, h6, k1, k2, k3, k4, n),
+            _rk4(2, y, h6, k1, k2, k3, k4, n), _rk4(3, y, h6, k1, k2, k3, k4, n),
+            _rk4(4, y, h6, k1, k2, k3, k4, n), _rk4(5, y, h6, k1, k2, k3, k4, n),
+            _rk4(6, y, h6, k1, k2, k3, k4, n), _rk4(7, y, h6, k1, k2, k3, k4, n),
+            _rk4(8, y, h6, k1, k2, k3, k4, n), _rk4(9, y, h6, k1, k2, k3, k4, n),
+            _rk4(10, y, h6, k1, k2, k3, k4, n), _rk4(11, y, h6, k1, k2, k3, k4, n),
+            _rk4(12, y, h6, k1, k2, k3, k4, n), _rk4(13, y, h6, k1, k2, k3, k4, n),
+            _rk4(14, y, h6, k1, k2, k3, k4, n))
+
+
+@jit
+def _load(a, off, step, n):
+    """The state tuple stored at ``a[off + m * step]``, ``m < n`` (zeros after ``n``)."""
+    return (a[off] if n > 0 else 0.0, a[off + step] if n > 1 else 0.0,
+            a[off + 2 * step] if n > 2 else 0.0, a[off + 3 * step] if n > 3 else 0.0,
+            a[off + 4 * step] if n > 4 else 0.0, a[off + 5 * step] if n > 5 else 0.0,
+            a[off + 6 * step] if n > 6 else 0.0, a[off + 7 * step] if n > 7 else 0.0,
+            a[off + 8 * step] if n > 8 else 0.0, a[off + 9 * step] if n > 9 else 0.0,
+            a[off + 10 * step] if n > 10 else 0.0, a[off + 11 * step] if n > 11 else 0.0,
+            a[off + 12 * step] if n > 12 else 0.0, a[off + 13 * step] if n > 13 else 0.0,
+            a[off + 14 * step] if n > 14 else 0.0)
+
+
+@jit
+def _store(a, off, step, y, n):
+    """Store the first ``n`` entries of the state tuple ``y`` at ``a[off + m * step]``."""
+    if n > 0:
+        a[off + 0 * step] = y[0]
+    if n > 1:
+        a[off + 1 * step] = y[1]
+    if n > 2:
+        a[off + 2 * step] = y[2]
+    if n > 3:
+        a[off + 3 * step] = y[3]
+    if n > 4:
+        a[off + 4 * step] = y[4]
+    if n > 5:
+        a[off + 5 * step] = y[5]
+    if n > 6:
+        a[off + 6 * step] = y[6]
+    if n > 7:
+        a[off + 7 * step] = y[7]
+    if n > 8:
+        a[off + 8 * step] = y[8]
+    if n > 9:
+        a[off + 9 * step] = y[9]
+    if n > 10:
+        a[off + 10 * step] = y[10]
+    if n > 11:
+        a[off + 11 * step] = y[11]
+    if n > 12:
+        a[off + 12 * step] = y[12]
+    if n > 13:
+        a[off + 13 * step] = y[13]
+    if n > 14:
+        a[off + 14 * step] = y[14]
+
+
+@jit
+def derivative(t, y, dy, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
+    """:func:`rhs` on arrays: the state ``y`` (length ``IE + n_states``) in, ``dy`` written.
+
+    For the reference path (``solve_ivp``) and for tests. Returns ``(u, xt, yt, rho2)``.
+    """
+    n = y.shape[0]
+    d, u, xt, yt, rho2 = rhs(t, _load(y, 0, 1, n), s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep,
+                             lk, lp)
+    for m in range(n):
+        dy[m] = d[m]
     return u, xt, yt, rho2
 
 
@@ -90,8 +193,8 @@ def _row(a, i):
 
 @jit
 def tick_update(k, t, y, sp, tk, tp, wind, tick_dt, seed, rid, ring, ring_ok, s_held, gx, gy):
-    """Discrete clock tick ``k`` at time ``t``: take a sensor sample, deliver the delayed one, and
-    advance the gust. Returns ``(s_held, gx, gy, dropped, outlier)``."""
+    """Discrete clock tick ``k`` at time ``t`` for the state tuple ``y``: take a sensor sample,
+    deliver the delayed one, and advance the gust. Returns ``(s_held, gx, gy, dropped, outlier)``."""
     dropped = False
     outlier = False
     if sp[0] < 0.5:
@@ -110,152 +213,333 @@ def tick_update(k, t, y, sp, tk, tp, wind, tick_dt, seed, rid, ring, ring_ok, s_
     return s_held, gx, gy, dropped, outlier
 
 
-@jit
-def run_one(i, y, ws, ring, ring_ok, rid, seed, veh_i, tk, tp_i, wind_i, sp_i, ek, ep_i, lk, lp_i, sigma,
-            dt, n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop, rec, met, status):
-    """Integrate run ``i`` from the state ``y`` (updated in place) with RK4.
+# --- the lanes of one group of runs -----------------------------------------------------------------
+#
+# A thread integrates a group of runs in LANES lanes: the time loop is outside, the loop over lanes
+# inside (the compiler vectorises it), finished lanes are refilled from the group's queue. Every
+# per-lane number lives in one workspace ``W`` (rows × LANES, flattened row-major): a single array
+# with compile-time row offsets lets the compiler prove that lanes do not overlap.
 
-    Compiled without reference counting (a "hot" function): the caller allocates the workspace
-    ``ws`` (5, ns), the latency ring buffers and passes this run's parameter rows, so that the
-    right-hand side is inlined here without any atomic reference-count updates. See
-    :func:`run_batch` for the other arguments.
-    """
-    ns = y.shape[0]
-    k1 = ws[0]
-    k2 = ws[1]
-    k3 = ws[2]
-    k4 = ws[3]
-    tmp = ws[4]
-    continuous = sp_i[0] > 0.5
+# rows of W: the state and the state at the start of the last step, the lane's bookkeeping
+# (integers held as floats, exact), the parameter rows, then the latency ring
+R_Y = 0
+R_YOLD = R_Y + N_STATE
+(R_SHELD, R_GX, R_GY, R_LAST_OUT, R_SIGN_PREV, R_NSIGN, R_SAT, R_EFFORT, R_MAXU, R_NDROP, R_NOUT, R_WSUM,
+ R_WMAX, R_WN, R_U, R_XT, R_YT, R_RHO2, R_RUN, R_STEP, R_NEXT_TICK, R_NEXT_REC, R_REC, R_TICK, R_CODE,
+ R_FLAG) = range(R_YOLD + N_STATE, R_YOLD + N_STATE + 26)
+R_VEH = R_FLAG + 1
+R_TP = R_VEH + vehicle.N_PARAMS
+R_WIND = R_TP + targets.N_PARAMS
+R_SP = R_WIND + wind_model.N_PARAMS
+R_EP = R_SP + sensor.N_PARAMS
+R_LP = R_EP + observers.N_PARAMS
+R_RING = R_LP + law_base.N_PARAMS
+GO = -1.0  # R_CODE of a lane that goes on
+
+
+@intrinsic
+def _strided_view(typingctx, arr, start, n, step):
+    """``arr[start:start + n*step:step]`` without the bounds clamping of a slice (the caller
+    guarantees the range): its address is then an affine function of ``start``, which lets the
+    compiler vectorise a loop over lanes that reads parameters through such views."""
+    rettype = nbtypes.Array(arr.dtype, 1, "A")
+    sig = rettype(arr, start, n, step)
+
+    def codegen(context, builder, signature, args):
+        src = make_array(signature.args[0])(context, builder, args[0])
+        dst = make_array(rettype)(context, builder)
+        itemsize = context.get_constant(nbtypes.intp, context.get_abi_sizeof(context.get_data_type(arr.dtype)))
+        populate_array(dst, data=builder.gep(src.data, [args[1]]), shape=[args[2]],
+                       strides=[builder.mul(args[3], itemsize)], itemsize=itemsize, meminfo=src.meminfo,
+                       parent=src.parent)
+        return impl_ret_borrowed(context, builder, rettype, dst._getvalue())
+
+    return sig, codegen
+
+
+def _col(W, row, n, l):
+    """Lane ``l``'s column of the ``n`` rows of ``W`` from ``row`` (a strided view)."""
+    return W[row * LANES + l:(row + n) * LANES:LANES]
+
+
+@overload(_col, inline="always", jit_options={"_nrt": True})
+def _col_compiled(W, row, n, l):
+    def impl(W, row, n, l):
+        return _strided_view(W, row * LANES + l, n, LANES)
+
+    return impl
+
+
+@jit
+def _lane_step(l, W, tk, ek, lk, sigma, dt, n_steps, lo2, hi2, div2, hold, window_start, early_stop):
+    """One RK4 step of lane ``l`` with its per-step metrics, in branch-free form."""
+    veh = _col(W, R_VEH, vehicle.N_PARAMS, l)
+    tp = _col(W, R_TP, targets.N_PARAMS, l)
+    wind = _col(W, R_WIND, wind_model.N_PARAMS, l)
+    ep = _col(W, R_EP, observers.N_PARAMS, l)
+    lp = _col(W, R_LP, law_base.N_PARAMS, l)
+    ns = IE + observers.n_states(ek)
+    y = _load(W, R_Y * LANES + l, LANES, ns)
+    step = W[R_STEP * LANES + l]
+    t = step * dt
+    s_held = W[R_SHELD * LANES + l]
+    gx = W[R_GX * LANES + l]
+    gy = W[R_GY * LANES + l]
+    cont = W[R_SP * LANES + l] > 0.5
+    k1, u, xt, yt, rho2 = rhs(t, y, s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)
+    div = rho2 > div2
+    inside = lo2 <= rho2 <= hi2 and sigma * yt < 0.0
+    last_out = W[R_LAST_OUT * LANES + l] if (inside or div) else t
+    win = t >= window_start and not div
+    ae = abs(math.sqrt(rho2) - 1.0)
+    end = step == n_steps
+    stop = early_stop and t - last_out >= hold
+    go = not (div or end or stop)
+    au = abs(u)
+    W[R_LAST_OUT * LANES + l] = last_out
+    W[R_WSUM * LANES + l] += ae if win else 0.0
+    wmax = W[R_WMAX * LANES + l]
+    W[R_WMAX * LANES + l] = max(wmax, ae) if win else wmax
+    W[R_WN * LANES + l] += 1.0 if win else 0.0
+    maxu = W[R_MAXU * LANES + l]
+    W[R_MAXU * LANES + l] = max(maxu, au) if go else maxu
+    W[R_SAT * LANES + l] += dt if (go and au >= veh[0]) else 0.0
+    W[R_EFFORT * LANES + l] += u * u * dt if go else 0.0
+    sg = 1.0 if u > 0 else -1.0
+    counts = go and au > 1e-12
+    sign_prev = W[R_SIGN_PREV * LANES + l]
+    W[R_NSIGN * LANES + l] += 1.0 if (counts and sign_prev != 0.0 and sg != sign_prev) else 0.0
+    W[R_SIGN_PREV * LANES + l] = sg if counts else sign_prev
+    W[R_U * LANES + l] = u
+    W[R_XT * LANES + l] = xt
+    W[R_YT * LANES + l] = yt
+    W[R_RHO2 * LANES + l] = rho2
+    # classical RK4 with the measurement and the gust held over the step
+    h = 0.5 * dt
+    k2 = rhs(t + h, _axpy(y, h, k1, ns), s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)[0]
+    k3 = rhs(t + h, _axpy(y, h, k2, ns), s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)[0]
+    k4 = rhs(t + dt, _axpy(y, dt, k3, ns), s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)[0]
+    yn = _rk4_sum(y, dt / 6.0, k1, k2, k3, k4, ns)
+    # keep the heading vector on the unit circle (a projection: RK4's order is kept)
+    nrm = 1.0 / math.sqrt(yn[IC] * yn[IC] + yn[IS] * yn[IS])
+    finite = _finite(yn, ns) and math.isfinite(nrm)
+    _store(W, R_YOLD * LANES + l, LANES, y, ns)
+    _store(W, R_Y * LANES + l, LANES, yn, ns)
+    W[(R_Y + IC) * LANES + l] = yn[IC] * nrm
+    W[(R_Y + IS) * LANES + l] = yn[IS] * nrm
+    code = DIVERGED if div else (NOT_CONVERGED if (end or stop) else (GO if finite else NON_FINITE))
+    W[R_CODE * LANES + l] = code
+    W[R_STEP * LANES + l] = step + 1.0
+    rec_due = step == W[R_NEXT_REC * LANES + l] and not div
+    tick_due = step + 1.0 == W[R_NEXT_TICK * LANES + l]
+    W[R_FLAG * LANES + l] = 1.0 if (code != GO or rec_due or tick_due) else 0.0
+
+
+@jit
+def _finite(y, n):
+    """Whether the first ``n`` entries of the state tuple are all finite."""
+    acc = y[0] + y[1] + y[2] + y[3] + y[4] + y[5]
+    acc += y[6] if n > 6 else 0.0
+    acc += y[7] if n > 7 else 0.0
+    acc += y[8] if n > 8 else 0.0
+    acc += y[9] if n > 9 else 0.0
+    acc += y[10] if n > 10 else 0.0
+    acc += y[11] if n > 11 else 0.0
+    acc += y[12] if n > 12 else 0.0
+    acc += y[13] if n > 13 else 0.0
+    acc += y[14] if n > 14 else 0.0
+    return math.isfinite(acc)
+
+
+def _ring(W, n_ring, l):
+    """Lane ``l``'s latency ring: the samples and whether each arrived (1.0) or not (0.0)."""
+    return _col(W, R_RING, n_ring, l), _col(W, R_RING + n_ring, n_ring, l)
+
+
+@overload(_ring, inline="always", jit_options={"_nrt": True})
+def _ring_compiled(W, n_ring, l):
+    def impl(W, n_ring, l):
+        return _strided_view(W, R_RING * LANES + l, n_ring, LANES), _strided_view(
+            W, (R_RING + n_ring) * LANES + l, n_ring, LANES)
+
+    return impl
+
+
+@jit
+def _tick(l, W, k, t, row_y, seed, rid, tk, tick_dt, n_ring):
+    """Clock tick ``k`` of lane ``l`` at time ``t`` on the state stored at row ``row_y``."""
+    y = _load(W, row_y * LANES + l, LANES, N_STATE)
+    ring, ring_ok = _ring(W, n_ring, l)
+    s_held, gx, gy, dr, ou = tick_update(k, t, y, _col(W, R_SP, sensor.N_PARAMS, l), tk,
+                                         _col(W, R_TP, targets.N_PARAMS, l),
+                                         _col(W, R_WIND, wind_model.N_PARAMS, l), tick_dt, seed, rid, ring,
+                                         ring_ok, W[R_SHELD * LANES + l], W[R_GX * LANES + l],
+                                         W[R_GY * LANES + l])
+    W[R_SHELD * LANES + l] = s_held
+    W[R_GX * LANES + l] = gx
+    W[R_GY * LANES + l] = gy
+    W[R_NDROP * LANES + l] += dr
+    W[R_NOUT * LANES + l] += ou
+    W[R_TICK * LANES + l] = k + 1
+
+
+@jit
+def _load_run(l, i, W, n_rows, y0, ns, veh, tp, wind, sp, ep, lp, run_ids, seed, tk, ek, dt, tick):
+    """Put run ``i`` into lane ``l`` at step 0 and take its first clock tick."""
+    for r in range(n_rows):
+        W[r * LANES + l] = 0.0
+    for m in range(ns):
+        W[(R_Y + m) * LANES + l] = y0[i, m]
+    for row, rows, n in ((R_VEH, veh, vehicle.N_PARAMS), (R_TP, tp, targets.N_PARAMS),
+                         (R_WIND, wind, wind_model.N_PARAMS), (R_SP, sp, sensor.N_PARAMS),
+                         (R_EP, ep, observers.N_PARAMS), (R_LP, lp, law_base.N_PARAMS)):
+        src = rows[i] if rows.shape[0] > 1 else rows[0]
+        for m in range(min(n, src.shape[0])):
+            W[(row + m) * LANES + l] = src[m]
     # until the first (delayed) sample arrives the observer is given its own prediction of ρ²
-    s_held = observers.estimate(ek, ep_i, y[IE:], 0.0, 0.0, 0.0)[0] if ns > IE else 0.0
-    gx = 0.0
-    gy = 0.0
-    k = 0
-    umax = veh_i[0]
-    lag = veh_i[1] > 0.0
-    lo2 = (1.0 - tol) ** 2
-    hi2 = (1.0 + tol) ** 2
-    div2 = div_radius * div_radius
-    last_out = 0.0
-    sign_prev = 0.0
-    n_sign = 0.0
-    sat_time = 0.0
-    effort = 0.0
-    max_u = 0.0
-    n_drop = 0.0
-    n_out = 0.0
-    w_sum = 0.0
-    w_max = 0.0
-    w_n = 0.0
-    code = NOT_CONVERGED
-    t = 0.0
-    xt = 0.0
-    yt = 0.0
-    rho2 = 0.0
-    h6 = dt / 6.0
-    next_tick = 0
-    next_rec = 0
-    j = 0
-    for step in range(n_steps + 1):
-        t = step * dt
-        if step == next_tick:
-            next_tick += tick
-            s_held, gx, gy, dr, ou = tick_update(k, t, y, sp_i, tk, tp_i, wind_i, tick * dt, seed, rid,
-                                                 ring, ring_ok, s_held, gx, gy)
-            n_drop += dr
-            n_out += ou
-            k += 1
-        u, xt, yt, rho2 = derivative(t, y, k1, s_held, continuous, gx, gy, veh_i, tk, tp_i, wind_i,
-                                     ek, ep_i, lk, lp_i)
-        if rho2 > div2:
-            code = DIVERGED
-            break
-        if not (lo2 <= rho2 <= hi2 and sigma * yt < 0.0):
-            last_out = t
-        if t >= window_start:
-            ae = abs(math.sqrt(rho2) - 1.0)
-            w_sum += ae
-            w_max = max(w_max, ae)
-            w_n += 1.0
-        if step == next_rec:
-            next_rec += stride
-            xT, yT, _, _ = target_state(tk, tp_i, t)
-            rec[i, j, 0] = y[IX]
-            rec[i, j, 1] = y[IY]
-            rec[i, j, 2] = y[ITH]
-            rec[i, j, 3] = y[IW] if lag else min(max(u, -umax), umax)
-            rec[i, j, 4] = xT
-            rec[i, j, 5] = yT
-            z1, z2, z3 = observers.estimate(ek, ep_i, y[IE:], rho2, xt, yt)
-            rec[i, j, 6] = z1
-            rec[i, j, 7] = z2
-            rec[i, j, 8] = z3
-            rec[i, j, 9] = u
-            rec[i, j, 10] = rho2 if continuous else s_held
-            rec[i, j, 11] = y[IC]
-            rec[i, j, 12] = y[IS]
-            j += 1
-        if step == n_steps:
-            break
-        if early_stop and t - last_out >= hold:
-            code = CONVERGED
-            break
-        au = abs(u)
-        max_u = max(max_u, au)
-        if au >= umax:
-            sat_time += dt
-        effort += u * u * dt
-        if au > 1e-12:
-            sg = 1.0 if u > 0 else -1.0
-            if sign_prev != 0.0 and sg != sign_prev:
-                n_sign += 1.0
-            sign_prev = sg
-        # classical RK4 with the measurement and the gust held over the step
-        for m in range(ns):
-            tmp[m] = y[m] + 0.5 * dt * k1[m]
-        derivative(t + 0.5 * dt, tmp, k2, s_held, continuous, gx, gy, veh_i, tk, tp_i, wind_i, ek, ep_i, lk, lp_i)
-        for m in range(ns):
-            tmp[m] = y[m] + 0.5 * dt * k2[m]
-        derivative(t + 0.5 * dt, tmp, k3, s_held, continuous, gx, gy, veh_i, tk, tp_i, wind_i, ek, ep_i, lk, lp_i)
-        for m in range(ns):
-            tmp[m] = y[m] + dt * k3[m]
-        derivative(t + dt, tmp, k4, s_held, continuous, gx, gy, veh_i, tk, tp_i, wind_i, ek, ep_i, lk, lp_i)
-        acc = 0.0
-        for m in range(ns):
-            y[m] += h6 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
-            acc += y[m]
-        # keep the heading vector on the unit circle (a projection: RK4's order is kept)
-        nrm = 1.0 / math.sqrt(y[IC] * y[IC] + y[IS] * y[IS])
-        y[IC] *= nrm
-        y[IS] *= nrm
-        if not math.isfinite(acc + nrm):
-            code = NON_FINITE
-            break
+    y = _load(W, R_Y * LANES + l, LANES, N_STATE)
+    W[R_SHELD * LANES + l] = observers.estimate(ek, _col(W, R_EP, observers.N_PARAMS, l), y[IE:], 0.0, 0.0,
+                                                0.0)[0] if ns > IE else 0.0
+    W[R_RUN * LANES + l] = i
+    W[R_NEXT_TICK * LANES + l] = tick
+    W[R_CODE * LANES + l] = GO
+    lat = int(W[(R_SP + sensor.I_LATENCY) * LANES + l])
+    _tick(l, W, 0, 0.0, R_Y, seed, run_ids[i], tk, tick * dt, lat + 1)
+
+
+@jit
+def _record(l, W, t, tk, ek, stride, rec):
+    """Write lane ``l``'s recording at time ``t`` (state: row ``R_YOLD``, the start of the step)."""
+    i = int(W[R_RUN * LANES + l])
+    j = int(W[R_REC * LANES + l])
+    y = _load(W, R_YOLD * LANES + l, LANES, N_STATE)
+    u = W[R_U * LANES + l]
+    rho2 = W[R_RHO2 * LANES + l]
+    umax = W[R_VEH * LANES + l]
+    lag = W[(R_VEH + 1) * LANES + l] > 0.0
+    xT, yT, _, _ = target_state(tk, _col(W, R_TP, targets.N_PARAMS, l), t)
+    z1, z2, z3 = observers.estimate(ek, _col(W, R_EP, observers.N_PARAMS, l), y[IE:], rho2,
+                                    W[R_XT * LANES + l], W[R_YT * LANES + l])
+    rec[i, j, 0] = y[IX]
+    rec[i, j, 1] = y[IY]
+    rec[i, j, 2] = y[ITH]
+    rec[i, j, 3] = y[IW] if lag else min(max(u, -umax), umax)
+    rec[i, j, 4] = xT
+    rec[i, j, 5] = yT
+    rec[i, j, 6] = z1
+    rec[i, j, 7] = z2
+    rec[i, j, 8] = z3
+    rec[i, j, 9] = u
+    rec[i, j, 10] = rho2 if W[R_SP * LANES + l] > 0.5 else W[R_SHELD * LANES + l]
+    rec[i, j, 11] = y[IC]
+    rec[i, j, 12] = y[IS]
+    W[R_REC * LANES + l] = j + 1
+    W[R_NEXT_REC * LANES + l] += stride
+
+
+@jit
+def _finish(l, W, t, code, row_y, ek, ns, sigma, hold, met, status):
+    """Write lane ``l``'s metrics and status; ``row_y``: the rows of the state the run ends on."""
+    i = int(W[R_RUN * LANES + l])
+    last_out = W[R_LAST_OUT * LANES + l]
     if code == NOT_CONVERGED and t - last_out >= hold:
         code = CONVERGED
+    rho2 = W[R_RHO2 * LANES + l]
+    xt = W[R_XT * LANES + l]
+    yt = W[R_YT * LANES + l]
     status[i] = code
     met[i, 0] = last_out if code == CONVERGED else math.nan
     met[i, 1] = math.sqrt(rho2) - 1.0
     met[i, 2] = math.sqrt(xt * xt + (yt + sigma) ** 2)
     if ns > IE:
-        z1, z2, z3 = observers.estimate(ek, ep_i, y[IE:], rho2, xt, yt)
+        y = _load(W, row_y * LANES + l, LANES, N_STATE)
+        z1, z2, z3 = observers.estimate(ek, _col(W, R_EP, observers.N_PARAMS, l), y[IE:], rho2, xt, yt)
         met[i, 3] = math.sqrt((z1 - rho2) ** 2 + (z2 - xt) ** 2 + (z3 - yt) ** 2)
-    met[i, 4] = max_u
-    met[i, 5] = n_sign
-    met[i, 6] = sat_time
-    met[i, 7] = effort
-    met[i, 8] = n_drop
-    met[i, 9] = n_out
-    met[i, 10] = w_sum / w_n if w_n > 0 else math.nan
-    met[i, 11] = w_max if w_n > 0 else math.nan
+    met[i, 4] = W[R_MAXU * LANES + l]
+    met[i, 5] = W[R_NSIGN * LANES + l]
+    met[i, 6] = W[R_SAT * LANES + l]
+    met[i, 7] = W[R_EFFORT * LANES + l]
+    met[i, 8] = W[R_NDROP * LANES + l]
+    met[i, 9] = W[R_NOUT * LANES + l]
+    wn = W[R_WN * LANES + l]
+    met[i, 10] = W[R_WSUM * LANES + l] / wn if wn > 0 else math.nan
+    met[i, 11] = W[R_WMAX * LANES + l] if wn > 0 else math.nan
     met[i, 12] = t
 
 
-@jit(hot=False, parallel=True)
-def run_batch(y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, sigma, dt, n_steps, tick,
+@jit
+def _move_lane(a, b, W, n_rows):
+    """Move lane ``a`` into lane ``b``."""
+    for r in range(n_rows):
+        W[r * LANES + b] = W[r * LANES + a]
+
+
+@jit(hot=False)
+def workspace(r0, r1, sp):
+    """The lane workspace for runs ``r0 .. r1-1`` (its ring rows fit their longest latency)."""
+    n_ring = 1
+    for i in range(r0, r1):
+        n_ring = max(n_ring, int(_row(sp, i)[sensor.I_LATENCY]) + 1)
+    return np.zeros((R_RING + 2 * n_ring) * LANES)
+
+
+@jit
+def run_group(W, r0, r1, y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, sigma, dt, n_steps, tick,
               stride, tol, hold, window_start, div_radius, early_stop, rec, met, status):
-    """RK4 over a batch of runs, in parallel.
+    """Integrate runs ``r0 .. r1-1`` in the lanes of one thread, workspace ``W`` (see
+    :func:`run_batch`)."""
+    ns = IE + observers.n_states(ek)
+    n_rows = W.shape[0] // LANES
+    n_ring = (n_rows - R_RING) // 2
+    lo2 = (1.0 - tol) ** 2
+    hi2 = (1.0 + tol) ** 2
+    div2 = div_radius * div_radius
+    tick_dt = tick * dt
+    nl = 0
+    nxt = r0
+    while nl < LANES and nxt < r1:
+        _load_run(nl, nxt, W, n_rows, y0, ns, veh, tp, wind, sp, ep, lp, run_ids, seed, tk, ek, dt, tick)
+        nl += 1
+        nxt += 1
+    while nl > 0:
+        for l in range(nl):
+            _lane_step(l, W, tk, ek, lk, sigma, dt, n_steps, lo2, hi2, div2, hold, window_start, early_stop)
+        # the lanes that need attention, last first (a finished lane takes the last lane's place)
+        for l in range(nl - 1, -1, -1):
+            if W[R_FLAG * LANES + l] == 0.0:
+                continue
+            step = W[R_STEP * LANES + l] - 1.0
+            t = step * dt
+            code = W[R_CODE * LANES + l]
+            if step == W[R_NEXT_REC * LANES + l] and code != DIVERGED:
+                _record(l, W, t, tk, ek, stride, rec)
+            if code == GO:
+                if step + 1.0 == W[R_NEXT_TICK * LANES + l]:
+                    rid = run_ids[int(W[R_RUN * LANES + l])]
+                    lat = int(W[(R_SP + sensor.I_LATENCY) * LANES + l])
+                    _tick(l, W, int(W[R_TICK * LANES + l]), t + dt, R_Y, seed, rid, tk, tick_dt, lat + 1)
+                    W[R_NEXT_TICK * LANES + l] += tick
+                continue
+            _finish(l, W, t, int(code), R_Y if code == NON_FINITE else R_YOLD, ek, ns, sigma, hold, met, status)
+            if nxt < r1:
+                _load_run(l, nxt, W, n_rows, y0, ns, veh, tp, wind, sp, ep, lp, run_ids, seed, tk, ek, dt, tick)
+                nxt += 1
+            else:
+                nl -= 1
+                if l != nl:
+                    _move_lane(nl, l, W, n_rows)
+
+
+@jit
+def group_size(n):
+    """Runs per group: at least a full set of lanes, and enough groups to balance the threads."""
+    return max(min(n, LANES), min(GROUP_MAX, -(-n // 32)))
+
+
+@jit(hot=False, parallel=True)
+def run_batch(y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, sigma, dt, n_steps, tick, stride, tol,
+              hold, window_start, div_radius, early_stop, rec, met, status):
+    """RK4 over a batch of runs, in parallel: groups of runs per thread, lanes within a group.
 
     ``y0`` (n, N_STATE) initial states; ``run_ids`` global run ids (for the seeded draws); component
     kinds ``tk, ek, lk`` and parameter rows ``veh, tp, wind, sp, ep, lp`` (one row per run, or one
@@ -263,16 +547,53 @@ def run_batch(y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, sigma, d
     ``stride`` the recording stride; ``tol``/``hold`` the convergence test (``|ρ - 1| ≤ tol`` on the
     right side of the target, held for ``hold``); ``window_start`` the start of the steady-state
     window; ``early_stop`` stops converged runs. Outputs ``rec`` (n, n_rec, N_REC, NaN-filled),
-    ``met`` (n, N_MET), ``status`` (n,).
+    ``met`` (n, N_MET), ``status`` (n,). A run's results do not depend on the batch it is in.
     """
-    ns = IE + observers.n_states(ek)
-    for i in prange(y0.shape[0]):
-        sp_i = _row(sp, i)
-        lat = int(sp_i[7])
-        run_one(i, y0[i, :ns].copy(), np.empty((5, ns)), np.zeros(lat + 1), np.zeros(lat + 1, dtype=np.bool_),
-                run_ids[i], seed, _row(veh, i), tk, _row(tp, i), _row(wind, i), sp_i, ek, _row(ep, i), lk,
-                _row(lp, i), sigma, dt, n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop,
-                rec, met, status)
+    n = y0.shape[0]
+    size = group_size(n)
+    for g in prange(-(-n // size)):
+        r0 = g * size
+        r1 = min(n, r0 + size)
+        run_group(workspace(r0, r1, sp), r0, r1, y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, sigma,
+                  dt, n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop, rec, met, status)
+
+
+_FIXED_KINDS: dict = {}
+
+
+def kernel_for(tk: int, ek: int, lk: int):
+    """:func:`run_batch` compiled for these component kinds (same source, same arguments).
+
+    With the kinds known at compile time the dispatch on them disappears and the loop over lanes
+    vectorises (SIMD across runs) wherever the components are free of library calls — the paper's
+    loop runs several times faster this way. Each combination is compiled once and cached on disk;
+    :func:`run_batch` itself serves every combination from one compilation.
+    """
+    key = (int(tk), int(ek), int(lk))
+    if key not in _FIXED_KINDS:
+        _FIXED_KINDS[key] = _compile_fixed(*key)
+    return _FIXED_KINDS[key]
+
+
+def _compile_fixed(TK, EK, LK):
+    # closures: numba freezes TK, EK, LK as constants (and keys its disk cache on them); run_group
+    # and the components are inlined by LLVM, so the constants reach the dispatch on the kinds
+    def run_group_fixed(r0, r1, y0, run_ids, seed, veh, tp, wind, sp, ep, lp, sigma, dt, n_steps, tick, stride,
+                        tol, hold, window_start, div_radius, early_stop, rec, met, status):
+        run_group(workspace(r0, r1, sp), r0, r1, y0, run_ids, seed, veh, TK, tp, wind, sp, EK, ep, LK, lp, sigma,
+                  dt, n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop, rec, met, status)
+
+    group = jit(hot=False)(run_group_fixed)
+
+    def run_batch_fixed(y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, sigma, dt, n_steps, tick,
+                        stride, tol, hold, window_start, div_radius, early_stop, rec, met, status):
+        n = y0.shape[0]
+        size = group_size(n)
+        for g in prange(-(-n // size)):
+            group(g * size, min(n, (g + 1) * size), y0, run_ids, seed, veh, tp, wind, sp, ep, lp, sigma, dt,
+                  n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop, rec, met, status)
+
+    return jit(hot=False, parallel=True)(run_batch_fixed)
 
 
 # --- kernels for a user's own guidance law -------------------------------------------------------
@@ -287,14 +608,16 @@ def _rebound(dispatcher, namespace: dict, compile_: bool, **jit_opts):
 
 
 def custom_kernel(law_fn, compiled: bool = True):
-    """``run_batch`` with :func:`loiter.guidance.custom.custom_law` bound to ``law_fn``.
+    """``(run_batch, derivative)`` with :func:`loiter.guidance.custom.custom_law` bound to ``law_fn``.
 
     The same source as the cached kernel, recompiled with the user's function in place of the
     placeholder (``compiled=False``: interpreted, for functions numba cannot compile).
     """
     ns: dict = {"guidance_control": _rebound(guidance_control, {"custom_law": law_fn}, compiled)}
+    ns["rhs"] = _rebound(rhs, ns, compiled)
     ns["derivative"] = _rebound(derivative, ns, compiled)
-    ns["run_one"] = _rebound(run_one, ns, compiled)
+    ns["_lane_step"] = _rebound(_lane_step, ns, compiled)
+    ns["run_group"] = _rebound(run_group, ns, compiled)
     if compiled:
         return _rebound(run_batch, ns, True, parallel=True), ns["derivative"]
     return _rebound(run_batch, {**ns, "prange": range}, False), ns["derivative"]

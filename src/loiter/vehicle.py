@@ -19,7 +19,7 @@ from ._jit import jit
 from .units import G0, Normalisation
 
 SERVO_TIME_CONSTANT = 0.1  # [s], used when only a rate limit is given
-N_PARAMS = 3
+N_PARAMS = 4
 
 
 class Vehicle(Frozen):
@@ -61,17 +61,21 @@ class Vehicle(Frozen):
         return self.turn_time_constant > 0.0 or self.turn_rate_limit is not None
 
     def pack(self, norm: Normalisation) -> np.ndarray:
-        """``[umax, τ, ω̇max]`` normalised (``τ = 0``: no lag; ``ω̇max = inf``: no rate limit)."""
+        """``[umax, τ, ω̇max, 1/τ]`` normalised (``τ = 0``: no lag, and ``1/τ`` is then 0;
+        ``ω̇max = inf``: no rate limit)."""
         tau = self.turn_time_constant or (SERVO_TIME_CONSTANT if self.turn_rate_limit else 0.0)
         rate = np.inf if self.turn_rate_limit is None else self.turn_rate_limit / norm.rate * norm.time
-        return np.array([self.max_turn_rate / norm.rate, tau / norm.time, rate])
+        tau_n = tau / norm.time
+        return np.array([self.max_turn_rate / norm.rate, tau_n, rate, 1.0 / tau_n if tau_n > 0 else 0.0])
 
 
 @jit
 def turn_rate(p, u_cmd, w):
     """Flown turn rate and its derivative: ``(w_flown, w')`` for the packed vehicle ``p``."""
     u = min(max(u_cmd, -p[0]), p[0])
-    if p[1] <= 0.0:
-        return u, 0.0
-    dw = (u - w) / p[1]
-    return w, min(max(dw, -p[2]), p[2])
+    lag = p[1] > 0.0
+    limit = p[2]
+    # (u - w) / τ as a product with the packed 1/τ: no division where there is no lag, even when
+    # the compiler evaluates both branches for a block of lanes
+    dw = min(max((u - w) * p[3], -limit), limit)
+    return (w, dw) if lag else (u, 0.0)

@@ -19,13 +19,13 @@ the loiter decays only like ``1/ln t`` — do not expect exponential convergence
 
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
 from .._jit import jit
+from .._vmath import exp
 from ..units import Normalisation
 from .base import LawBase
 
@@ -52,10 +52,10 @@ def blend(x, eps, a, umax):
         return umax
     if x <= -eps:
         return a
-    expo = 1.0 / (x + eps) + 1.0 / x
+    expo = (2.0 * x + eps) / (x * (x + eps))  # 1/(x + ε) + 1/x with one division
     if expo > 700.0:
         return a
-    return a + (umax - a) / (1.0 + math.exp(expo))
+    return a + (umax - a) / (1.0 + exp(expo))
 
 
 @jit

@@ -37,7 +37,7 @@ Observer = Annotated[Union[LuenbergerObserver, StateFeedback, SuperTwistingDiffe
                      Field(discriminator="kind")]
 
 __all__ = ["MAX_STATES", "N_PARAMS", "STATE_FEEDBACK", "LUENBERGER", "LuenbergerObserver", "Observer",
-           "StateFeedback", "derivative", "error_matrix", "estimate", "n_states",
+           "StateFeedback", "derivative", "error_matrix", "estimate", "n_states", "rates",
            "DIFFERENTIATOR", "SuperTwistingDifferentiator",
            "EKF", "EKFObserver", "KALMAN_LIKE", "KalmanLikeObserver"]
 
@@ -67,13 +67,24 @@ def estimate(kind, p, e, z1, z2, z3):
 
 
 @jit
-def derivative(kind, p, e, s, u, t, de):
-    """Right-hand side of the observer ``kind`` with measurement ``s`` and input ``u``."""
+def rates(kind, p, e, s, u, t):
+    """Right-hand side of the observer ``kind`` with measurement ``s`` and input ``u``, as a tuple
+    of ``MAX_STATES`` numbers (zeros after the observer's own ``n_states``). ``e`` is the state, an
+    array or a tuple."""
     if kind == LUENBERGER:
-        luenberger.derivative(p, e, s, u, t, de)
+        return luenberger.rates(p, e, s, u, t) + (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     if kind == DIFFERENTIATOR:
-        differentiator.derivative(p, e, s, u, t, de)
+        return differentiator.rates(p, e, s, u, t) + (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     if kind == KALMAN_LIKE:
-        kalman_like.derivative(p, e, s, u, t, de)
+        return kalman_like.rates(p, e, s, u, t)
     if kind == EKF:
-        ekf.derivative(p, e, s, u, t, de)
+        return ekf.rates(p, e, s, u, t)
+    return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@jit
+def derivative(kind, p, e, s, u, t, de):
+    """:func:`rates` written into the array ``de`` (its first ``n_states(kind)`` entries)."""
+    d = rates(kind, p, e, s, u, t)
+    for j in range(min(de.shape[0], n_states(kind))):
+        de[j] = d[j]

@@ -89,9 +89,8 @@ def estimate(p, e):
 
 
 @jit
-def derivative(p, e, s, u, t, de):
+def rates(p, e, s, u, t):
     """Super-twisting on ``f = sqrt(max(s, 0))``, ``p = [λ1 L^½, λ2 L, ...]``."""
     d = e[0] - math.sqrt(max(s, 0.0))
     sg = 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
-    de[0] = -p[0] * math.sqrt(abs(d)) * sg + e[1]
-    de[1] = -p[1] * sg
+    return -p[0] * math.sqrt(abs(d)) * sg + e[1], -p[1] * sg

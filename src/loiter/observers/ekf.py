@@ -212,7 +212,7 @@ def gain(p, e):
 
 
 @jit
-def derivative(p, e, s, u, t, de):
+def rates(p, e, s, u, t):
     """``ẑ' = A(u)ẑ + b - K (ẑ1 - s)``, ``P' = A(u)P + PA(u)ᵀ + Q - P Cᵀ R⁻¹ C P`` written for
     ``X = D⁻¹ P D⁻¹``.
 
@@ -224,18 +224,19 @@ def derivative(p, e, s, u, t, de):
     sg = p[2]
     k1, k2, k3 = gain(p, e)
     innov = e[0] - s
-    de[0] = 2.0 * e[1] - k1 * innov
-    de[1] = u * e[2] + 1.0 - k2 * innov
-    de[2] = -u * e[1] - k3 * innov
     p11 = sg * sg * e[X11]
     p12 = sg * e[X12]
     p13 = sg * e[X13]
     p22 = e[X22]
     p23 = e[X23]
     p33 = e[X33]
-    de[X11] = (4.0 * p12 - p11 * p11 * ri) / (sg * sg)
-    de[X12] = (2.0 * p22 + u * p13 - p11 * p12 * ri) / sg
-    de[X13] = (2.0 * p23 - u * p12 - p11 * p13 * ri) / sg
-    de[X22] = 2.0 * u * p23 + q - p12 * p12 * ri
-    de[X23] = u * (p33 - p22) - p12 * p13 * ri
-    de[X33] = -2.0 * u * p23 + q - p13 * p13 * ri
+    # in state order: ẑ, then X11, X12, X13, X22, X23, X33
+    return (2.0 * e[1] - k1 * innov,
+            u * e[2] + 1.0 - k2 * innov,
+            -u * e[1] - k3 * innov,
+            (4.0 * p12 - p11 * p11 * ri) / (sg * sg),
+            (2.0 * p22 + u * p13 - p11 * p12 * ri) / sg,
+            (2.0 * p23 - u * p12 - p11 * p13 * ri) / sg,
+            2.0 * u * p23 + q - p12 * p12 * ri,
+            u * (p33 - p22) - p12 * p13 * ri,
+            -2.0 * u * p23 + q - p13 * p13 * ri)

@@ -140,7 +140,7 @@ def gain(e):
 
 
 @jit
-def derivative(p, e, s, u, t, de):
+def rates(p, e, s, u, t):
     """``ẑ' = A(u)ẑ + b - S⁻¹Cᵀ(ẑ1 - s)``, ``S' = -θS - A(u)ᵀS - SA(u) + CᵀC + c I``.
 
     ``p = [θ, c = (θ + 2) floor, ...]``; ``A(u) = [[0, 2, 0], [0, 0, u], [0, -u, 0]]``.
@@ -149,13 +149,14 @@ def derivative(p, e, s, u, t, de):
     c = p[1]
     k1, k2, k3 = gain(e)
     innov = e[0] - s
-    de[0] = 2.0 * e[1] - k1 * innov
-    de[1] = u * e[2] + 1.0 - k2 * innov
-    de[2] = -u * e[1] - k3 * innov
     a11, a12, a13, a22, a23, a33 = e[S11], e[S12], e[S13], e[S22], e[S23], e[S33]
-    de[S11] = -th * a11 + 1.0 + c
-    de[S12] = -th * a12 - 2.0 * a11 + u * a13
-    de[S13] = -th * a13 - u * a12
-    de[S22] = -th * a22 - 4.0 * a12 + 2.0 * u * a23 + c
-    de[S23] = -th * a23 - 2.0 * a13 + u * (a33 - a22)
-    de[S33] = -th * a33 - 2.0 * u * a23 + c
+    # in state order: ẑ, then S11, S12, S13, S22, S23, S33
+    return (2.0 * e[1] - k1 * innov,
+            u * e[2] + 1.0 - k2 * innov,
+            -u * e[1] - k3 * innov,
+            -th * a11 + 1.0 + c,
+            -th * a12 - 2.0 * a11 + u * a13,
+            -th * a13 - u * a12,
+            -th * a22 - 4.0 * a12 + 2.0 * u * a23 + c,
+            -th * a23 - 2.0 * a13 + u * (a33 - a22),
+            -th * a33 - 2.0 * u * a23 + c)

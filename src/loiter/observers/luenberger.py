@@ -58,16 +58,16 @@ def error_matrix(alpha: float, u: float) -> np.ndarray:
 @jit
 def luenberger_alpha(p, t):
     """The gain at normalised time ``t`` (``p = [α, α_final, t_switch, ·]``)."""
-    return p[0] if t < p[2] else p[1]
+    first = p[0]  # both read unconditionally: a select, not a branch, so that lanes vectorise
+    final = p[1]
+    return first if t < p[2] else final
 
 
 @jit
-def derivative(p, e, s, u, t, de):
+def rates(p, e, s, u, t):
     """Paper eq. (8): ``ẑ' = A ẑ + u B ẑ + b - K (ẑ1 - s)``, ``K = (α, 2, 0)``."""
     alpha = luenberger_alpha(p, t)
     innov = e[0] - s
-    de[0] = 2.0 * e[1] - alpha * innov
-    de[1] = u * e[2] + 1.0 - 2.0 * innov
-    de[2] = -u * e[1]
+    return 2.0 * e[1] - alpha * innov, u * e[2] + 1.0 - 2.0 * innov, -u * e[1]
 
 
