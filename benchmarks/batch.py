@@ -4,7 +4,10 @@ Problem (issue "[3 of 6]"): normalised r = 1, the paper's observer at α = 30, t
 ε = 0.5, a = -1, RK4 with dt = 0.01 for 5000 steps; reduced starts uniform in [-10, 10]², the
 estimate starting at (ρ0², 0, 0). Measured side by side in one run:
 
-* ``loiter`` — the compiled batch engine (all cores), N = 1, 100, 1e4, 1e5 trajectories;
+* ``loiter`` — the compiled batch engine (all cores), N = 1, 100, 1e4, 1e5 trajectories, as
+  ``Batch.run`` picks it: from ``engine.FIXED_KINDS_MIN_WORK`` trajectory-steps the kernel compiled
+  for the run's component kinds (vectorised across runs), below it the one generic kernel;
+* ``generic`` — the generic kernel at every N, for comparison;
 * ``solve_ivp`` — ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8) on a plain NumPy right-hand side,
   one trajectory at a time, as a user would write it; steps are counted as the same 5000
   trajectory-steps per trajectory (the same simulated time);
@@ -47,13 +50,16 @@ def starts(n: int, seed: int = 0):
     return xy[0], xy[1]
 
 
-def bench_engine(n: int, repeats: int = 3) -> float:
+def bench_engine(n: int, fixed_kinds: bool | None = None, repeats: int = 3) -> float:
+    """Trajectory-steps per second of ``Batch.run`` (``fixed_kinds=None``: the kernel loiter picks
+    for this job size; ``False``: the one generic kernel)."""
     b = Batch(scenario(), *starts(n))
-    b.run(np.arange(min(n, 2)), early_stop=False)  # compile / load the cache
+    fixed = n * STEPS >= engine.FIXED_KINDS_MIN_WORK if fixed_kinds is None else fixed_kinds
+    b.run(np.arange(min(n, 2)), early_stop=False, fixed_kinds=fixed)  # compile / load the cache
     best = math.inf
     for _ in range(repeats if n <= 10_000 else 1):
         t = time.perf_counter()
-        b.run(early_stop=False)
+        b.run(early_stop=False, fixed_kinds=fixed)
         best = min(best, time.perf_counter() - t)
     return n * STEPS / best
 
@@ -104,24 +110,31 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="engine N up to 1e4 only")
     args = ap.parse_args()
     sizes = [1, 100, 10_000] + ([] if args.quick else [100_000])
-    res = {"engine": {n: bench_engine(n) for n in sizes}}
+    res = {"engine": {n: bench_engine(n) for n in sizes},
+           "engine_generic": {n: bench_engine(n, fixed_kinds=False) for n in sizes}}
     ivp, ctl = bench_solve_ivp(), bench_control()
     res["solve_ivp"] = {n: ivp for n in sizes}
     res["python-control"] = {n: ctl for n in sizes}
     info = {"cores": os.cpu_count(), "numba_threads": __import__("numba").get_num_threads(),
-            "dt": DT, "steps": STEPS, "alpha": ALPHA, "loiter": loiter.__version__}
+            "dt": DT, "steps": STEPS, "alpha": ALPHA, "loiter": loiter.__version__,
+            "fixed_kinds_from_steps": engine.FIXED_KINDS_MIN_WORK,
+            "cpu_features": __import__("numba").config.CPU_FEATURES or "host"}
     if args.json:
         print(json.dumps({"steps_per_s": {m: {str(n): v for n, v in d.items()} for m, d in res.items()},
                           "ratio_engine_over": {m: {str(n): res["engine"][n] / v for n, v in res[m].items()}
-                                                for m in ("solve_ivp", "python-control")},
+                                                for m in ("engine_generic", "solve_ivp", "python-control")},
                           "info": info}, indent=2))
         return
     print(f"paper's closed loop, RK4 dt={DT}, {STEPS} steps, {info['cores']} cores "
           f"({info['numba_threads']} numba threads); trajectory-steps per second")
-    print(f"{'N':>8}  {'loiter engine':>14}  {'solve_ivp':>10}  {'python-control':>14}  {'x solve_ivp':>11}  {'x control':>9}")
+    print(f"(loiter: the kernel compiled for the run's kinds from {engine.FIXED_KINDS_MIN_WORK:.0e} "
+          "trajectory-steps, the generic one below; 'generic': always the generic one)")
+    print(f"{'N':>8}  {'loiter':>10}  {'generic':>10}  {'solve_ivp':>10}  {'python-control':>14}  "
+          f"{'x solve_ivp':>11}  {'x control':>9}")
     for n in sizes:
         e = res["engine"][n]
-        print(f"{n:8d}  {e:14.3e}  {ivp:10.3e}  {ctl:14.3e}  {e / ivp:11.0f}  {e / ctl:9.0f}")
+        print(f"{n:8d}  {e:10.3e}  {res['engine_generic'][n]:10.3e}  {ivp:10.3e}  {ctl:14.3e}  {e / ivp:11.0f}  "
+              f"{e / ctl:9.0f}")
 
 
 if __name__ == "__main__":

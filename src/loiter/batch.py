@@ -117,11 +117,13 @@ class Batch:
         return initial_states(sc, sc.guidance)
 
     def run(self, run_ids=None, *, early_stop: bool = True, hold: float | None = None,
-            tol: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+            tol: float | None = None, fixed_kinds: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Integrate the runs ``run_ids`` (default all); returns ``(met (n, N_MET), status (n,))``.
 
         ``early_stop`` ends a run once it has stayed on the loiter for ``hold`` (default one
-        revolution, 2π); ``tol`` overrides the scenario's tolerance (fraction of ``R``).
+        revolution, 2π); ``tol`` overrides the scenario's tolerance (fraction of ``R``);
+        ``fixed_kinds`` forces (``True``) or forbids (``False``) the kernel compiled for this
+        scenario's component kinds (default: for large jobs, :func:`loiter.engine.kernel`).
         """
         ids = np.arange(self.n) if run_ids is None else np.asarray(run_ids, np.int64)
         pre = self.pre
@@ -131,9 +133,9 @@ class Batch:
         rec = np.full((n, 1, engine.N_REC), np.nan)
         met = np.full((n, engine.N_MET), np.nan)
         status = np.zeros(n, np.int8)
-        engine.run_batch(y0, self.run_ids[ids], np.uint64(pre.seed), sel["veh"], pre.tk, sel["tp"],
-                         sel["wind"], sel["sp"], pre.ek, sel["ep"], pre.lk, sel["lp"], pre.sigma, pre.dt,
-                         pre.n_steps, pre.tick, pre.n_steps + 1, pre.tol if tol is None else tol,
-                         pre.hold if hold is None else hold, pre.window_start,
-                         float(self.scenario.run.divergence_radius), early_stop, rec, met, status)
+        kernel = engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps, fixed_kinds)
+        kernel(y0, self.run_ids[ids], np.uint64(pre.seed), sel["veh"], pre.tk, sel["tp"],
+               sel["wind"], sel["sp"], pre.ek, sel["ep"], pre.lk, sel["lp"], pre.sigma, pre.dt, pre.n_steps,
+               pre.tick, pre.n_steps + 1, pre.tol if tol is None else tol, pre.hold if hold is None else hold,
+               pre.window_start, float(self.scenario.run.divergence_radius), early_stop, rec, met, status)
         return met, status

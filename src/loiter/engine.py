@@ -560,6 +560,20 @@ def run_batch(y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, sigma, d
 
 _FIXED_KINDS: dict = {}
 
+#: trajectory-steps from which :func:`kernel` picks the kernel compiled for the run's kinds: its
+#: first compilation takes about 10 s (cached on disk afterwards), in which the one generic
+#: kernel integrates ~1e8 trajectory-steps on two cores
+FIXED_KINDS_MIN_WORK = 5e7
+
+
+def kernel(tk: int, ek: int, lk: int, work: float, fixed_kinds: bool | None = None):
+    """The RK4 kernel for runs of these kinds: :func:`kernel_for` the kinds when the job is large
+    (``work`` trajectory-steps ≥ :data:`FIXED_KINDS_MIN_WORK`) or ``fixed_kinds`` is true, else
+    :func:`run_batch`. Both give the same numbers."""
+    if fixed_kinds is None:
+        fixed_kinds = work >= FIXED_KINDS_MIN_WORK
+    return kernel_for(tk, ek, lk) if fixed_kinds else run_batch
+
 
 def kernel_for(tk: int, ek: int, lk: int):
     """:func:`run_batch` compiled for these component kinds (same source, same arguments).

@@ -144,9 +144,9 @@ def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str
         sc = sc.replace(guidance=guidance)
         guidance = None
     pre = Prepared(sc, guidance)
-    kernel, deriv = _custom_engine(pre.guidance, pre) if isinstance(pre.guidance, CustomLaw) else (
-        engine.run_batch, None)
     n = pre.y0.shape[0]
+    kernel, deriv = _custom_engine(pre.guidance, pre) if isinstance(pre.guidance, CustomLaw) else (
+        engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps), None)
     run_ids = np.arange(n, dtype=np.int64)
     n_rec = pre.n_steps // pre.stride + 1
     rec = np.full((n, n_rec, engine.N_REC), np.nan)
