@@ -76,4 +76,4 @@ def exp(x):
     k1 = (0.5 * k + _ROUND) - _ROUND
     k1 = k1 - 1.0 if k1 > 0.5 * k else k1  # floor(k / 2) (k is an integer)
     res = (p * _pow2(k1)) * _pow2(k - k1)
-    return res if x == x else x
+    return x if math.isnan(x) else res

@@ -490,7 +490,6 @@ def run_group(W, r0, r1, y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, l
     :func:`run_batch`)."""
     ns = IE + observers.n_states(ek)
     n_rows = W.shape[0] // LANES
-    n_ring = (n_rows - R_RING) // 2
     lo2 = (1.0 - tol) ** 2
     hi2 = (1.0 + tol) ** 2
     div2 = div_radius * div_radius
