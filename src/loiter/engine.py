@@ -32,6 +32,7 @@ from . import observers, sensor, targets, vehicle
 from . import wind as wind_model
 from .guidance import base as law_base
 from .guidance import control as guidance_control
+from .guidance.custom import CUSTOM
 from ._jit import jit
 from .targets import target_state
 from .wind import gust_update
@@ -588,15 +589,16 @@ def kernel_for(tk: int, ek: int, lk: int):
     return _FIXED_KINDS[key]
 
 
-def _compile_fixed(TK, EK, LK):
+def _compile_fixed(TK, EK, LK, namespace: dict | None = None):
+    """:func:`run_batch` compiled with the kinds as constants; ``namespace`` rebinds engine
+    functions (a user's law: not cached)."""
+
     # closures: numba freezes TK, EK, LK as constants (and keys its disk cache on them); run_group
     # and the components are inlined by LLVM, so the constants reach the dispatch on the kinds
     def run_group_fixed(r0, r1, y0, run_ids, seed, veh, tp, wind, sp, ep, lp, sigma, dt, n_steps, tick, stride,
                         tol, hold, window_start, div_radius, early_stop, rec, met, status):
         run_group(workspace(r0, r1, sp), r0, r1, y0, run_ids, seed, veh, TK, tp, wind, sp, EK, ep, LK, lp, sigma,
                   dt, n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop, rec, met, status)
-
-    group = jit(hot=False)(run_group_fixed)
 
     def run_batch_fixed(y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, sigma, dt, n_steps, tick,
                         stride, tol, hold, window_start, div_radius, early_stop, rec, met, status):
@@ -606,25 +608,38 @@ def _compile_fixed(TK, EK, LK):
             group(g * size, min(n, (g + 1) * size), y0, run_ids, seed, veh, tp, wind, sp, ep, lp, sigma, dt,
                   n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop, rec, met, status)
 
-    return jit(hot=False, parallel=True)(run_batch_fixed)
+    if namespace is None:
+        group = jit(hot=False)(run_group_fixed)
+        return jit(hot=False, parallel=True)(run_batch_fixed)
+    group = _rebound(run_group_fixed, namespace, True)
+    return _rebound(run_batch_fixed, namespace, True, parallel=True)
 
 
 # --- kernels for a user's own guidance law -------------------------------------------------------
 
 
 def _rebound(dispatcher, namespace: dict, compile_: bool, **jit_opts):
+    """A copy of ``dispatcher``'s function with some of its globals rebound, compiled with the
+    same options (not cached: the rebound names are not part of numba's cache key)."""
     fn = getattr(dispatcher, "py_func", dispatcher)  # a plain function when the JIT is disabled
     g = dict(fn.__globals__)
     g.update(namespace)
     new = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
-    return numba.njit(nogil=True, error_model="numpy", **jit_opts)(new) if compile_ else new
+    if not compile_:
+        return new
+    opts = {"nogil": True, "error_model": "numpy", **getattr(dispatcher, "targetoptions", {}), **jit_opts}
+    for key in ("cache", "nopython"):
+        opts.pop(key, None)
+    return numba.njit(**opts)(new)
 
 
-def custom_kernel(law_fn, compiled: bool = True):
-    """``(run_batch, derivative)`` with :func:`loiter.guidance.custom.custom_law` bound to ``law_fn``.
+def custom_kernel(law_fn, tk: int, ek: int, compiled: bool = True):
+    """``(run_batch, derivative)`` with :func:`loiter.guidance.custom.custom_law` bound to ``law_fn``,
+    for targets of kind ``tk`` and observers of kind ``ek``.
 
-    The same source as the cached kernel, recompiled with the user's function in place of the
-    placeholder (``compiled=False``: interpreted, for functions numba cannot compile).
+    The same source as the cached kernels, recompiled with the user's function in place of the
+    placeholder and the kinds fixed (as :func:`kernel_for`: the law is inlined and the lanes
+    vectorise if it allows); ``compiled=False``: interpreted, for functions numba cannot compile.
     """
     ns: dict = {"guidance_control": _rebound(guidance_control, {"custom_law": law_fn}, compiled)}
     ns["rhs"] = _rebound(rhs, ns, compiled)
@@ -632,7 +647,7 @@ def custom_kernel(law_fn, compiled: bool = True):
     ns["_lane_step"] = _rebound(_lane_step, ns, compiled)
     ns["run_group"] = _rebound(run_group, ns, compiled)
     if compiled:
-        return _rebound(run_batch, ns, True, parallel=True), ns["derivative"]
+        return _compile_fixed(int(tk), int(ek), CUSTOM, ns), ns["derivative"]
     return _rebound(run_batch, {**ns, "prange": range}, False), ns["derivative"]
 
 

@@ -28,12 +28,12 @@ def _custom_engine(law: CustomLaw, pre: "Prepared"):
     source run in the interpreter, with a warning. Kept per law for the session."""
     import numba
 
-    key = id(law.fn)
+    key = (id(law.fn), pre.tk, pre.ek)
     if key not in _KERNELS:
         fn = law.fn
         if not isinstance(fn, numba.core.registry.CPUDispatcher):
             fn = numba.njit(nogil=True, error_model="numpy")(fn)
-        kernel, deriv = engine.custom_kernel(fn, compiled=True)
+        kernel, deriv = engine.custom_kernel(fn, pre.tk, pre.ek, compiled=True)
         try:
             deriv(0.0, pre.y0[0].copy(), np.empty(engine.N_STATE), 0.0, True, 0.0, 0.0, pre.veh[0], pre.tk,
                   pre.tp[0], pre.wind[0], pre.ek, pre.ep[0], pre.lk, pre.lp[0])
@@ -42,7 +42,7 @@ def _custom_engine(law: CustomLaw, pre: "Prepared"):
             warnings.warn(f"guidance law {law.label!r} could not be compiled by numba "
                           f"({type(exc).__name__}: {first[0] if first else ''}); running it in the "
                           "interpreter (same results, much slower)", stacklevel=3)
-            kernel, deriv = engine.custom_kernel(law.fn, compiled=False)
+            kernel, deriv = engine.custom_kernel(law.fn, pre.tk, pre.ek, compiled=False)
         _KERNELS[key] = (law, kernel, deriv)  # the law keeps its function (and so its id) alive
     return _KERNELS[key][1:]
 
