@@ -13,7 +13,7 @@ test: install
 	$(PY) -m pytest -n 2 -q
 
 test-slow: install
-	$(PY) -m pytest -n 2 -q -m slow || [ $$? -eq 5 ]  # 5: no test is marked slow yet
+	$(PY) -m pytest -n 2 -q -m slow
 
 bench: install
 	$(PY) benchmarks/batch.py

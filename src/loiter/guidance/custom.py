@@ -18,7 +18,9 @@ Signature and restrictions:
   speed: use ``math`` / scalar NumPy operations, no Python objects. A function numba cannot compile
   runs in the interpreter instead (same results, ~1000× slower) with a warning saying why. A law
   that is already a numba dispatcher is used as it is. Kernels with a custom law are compiled per
-  law and not cached on disk (about a second of compile time).
+  law (and target and observer kind) and not cached on disk (about 7 s of compile time). Plain
+  arithmetic and selects vectorise across the engine's lanes; a ``math.exp`` or similar library
+  call does not (it still runs compiled, one lane at a time).
 """
 
 from __future__ import annotations
