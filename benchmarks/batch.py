@@ -105,11 +105,17 @@ def bench_control(n: int = 2) -> float:
 
 
 def main() -> None:
+    global STEPS
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     ap.add_argument("--quick", action="store_true", help="engine N up to 1e4 only")
+    ap.add_argument("--steps", type=int, default=STEPS, help="RK4 steps per trajectory (default 5000)")
+    ap.add_argument("--sizes", help="comma-separated N to measure (default 1,100,1e4,1e5)")
     args = ap.parse_args()
+    STEPS = args.steps
     sizes = [1, 100, 10_000] + ([] if args.quick else [100_000])
+    if args.sizes:
+        sizes = [int(float(v)) for v in args.sizes.split(",")]
     res = {"engine": {n: bench_engine(n) for n in sizes},
            "engine_generic": {n: bench_engine(n, fixed_kinds=False) for n in sizes}}
     ivp, ctl = bench_solve_ivp(), bench_control()

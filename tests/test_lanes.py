@@ -118,18 +118,40 @@ import batch as B
 b = Batch(B.scenario(), *B.starts(32))
 b.run(early_stop=False, fixed_kinds=True)
 k = engine.kernel_for(b.pre.tk, b.pre.ek, b.pre.lk)
-group = dict(zip(k.py_func.__code__.co_freevars, (c.cell_contents for c in k.py_func.__closure__)))["group"]
-asm = group.inspect_asm(group.signatures[0])
-print(asm.count("vdivpd"), asm.count("vdivsd"))
+print(sum(k.stats.cache_hits.values()))
+if {asm}:
+    asm = k.inspect_asm(k.signatures[0])
+    print(asm.count("vdivpd"), asm.count("vdivsd"))
 """
 
 
 @pytest.mark.slow
-def test_the_papers_loop_compiles_to_packed_simd_arithmetic(tmp_path):
+def test_the_papers_loop_compiles_to_packed_simd_arithmetic_and_is_cached(tmp_path):
     """Regression guard for the vectorisation itself (a fresh compile: numba does not keep the
-    assembly of cached code): the kernel for the paper's loop divides in packed registers."""
-    code = _ASM_PROBE.format(bench=str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, check=True,
-                         env={**os.environ, "LOITER_CACHE_DIR": str(tmp_path)}).stdout.split()
-    packed, scalar = int(out[-2]), int(out[-1])
-    assert packed >= 8, (packed, scalar)
+    assembly of cached code): the kernel for the paper's loop divides in packed registers; a second
+    process loads it from the disk cache instead of compiling it again."""
+    bench = str(Path(__file__).resolve().parents[1] / "benchmarks")
+    env = {**os.environ, "LOITER_CACHE_DIR": str(tmp_path)}
+
+    def probe(asm):
+        return subprocess.run([sys.executable, "-c", _ASM_PROBE.format(bench=bench, asm=asm)], capture_output=True,
+                              text=True, timeout=600, check=True, env=env).stdout.split()
+
+    hits, packed, scalar = (int(v) for v in probe(True)[-3:])
+    assert hits == 0 and packed >= 8, (hits, packed, scalar)
+    assert int(probe(False)[-1]) == 1
+
+
+def test_benchmark_prints_every_method_and_size_as_json():
+    """The benchmark's --json contract (on a tiny problem: speed itself is not a test's business)."""
+    import json
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "batch.py"
+    out = subprocess.run([sys.executable, str(script), "--json", "--steps", "40", "--sizes", "1,20"],
+                         capture_output=True, text=True, timeout=600, check=True).stdout
+    res = json.loads(out)
+    for method in ("engine", "engine_generic", "solve_ivp", "python-control"):
+        assert set(res["steps_per_s"][method]) == {"1", "20"}
+        assert all(v > 0 for v in res["steps_per_s"][method].values())
+    assert set(res["ratio_engine_over"]) == {"engine_generic", "solve_ivp", "python-control"}
+    assert res["info"]["steps"] == 40

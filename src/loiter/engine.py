@@ -517,7 +517,8 @@ def run_group(W, r0, r1, y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, l
                 if step + 1.0 == W[R_NEXT_TICK * LANES + l]:
                     rid = run_ids[int(W[R_RUN * LANES + l])]
                     lat = int(W[(R_SP + sensor.I_LATENCY) * LANES + l])
-                    _tick(l, W, int(W[R_TICK * LANES + l]), t + dt, R_Y, seed, rid, tk, tick_dt, lat + 1)
+                    _tick(l, W, int(W[R_TICK * LANES + l]), (step + 1.0) * dt, R_Y, seed, rid, tk, tick_dt,
+                          lat + 1)
                     W[R_NEXT_TICK * LANES + l] += tick
                 continue
             _finish(l, W, t, int(code), R_Y if code == NON_FINITE else R_YOLD, ek, ns, sigma, hold, met, status)
@@ -593,25 +594,21 @@ def _compile_fixed(TK, EK, LK, namespace: dict | None = None):
     """:func:`run_batch` compiled with the kinds as constants; ``namespace`` rebinds engine
     functions (a user's law: not cached)."""
 
-    # closures: numba freezes TK, EK, LK as constants (and keys its disk cache on them); run_group
+    # a closure: numba freezes TK, EK, LK as constants (and keys its disk cache on them); run_group
     # and the components are inlined by LLVM, so the constants reach the dispatch on the kinds
-    def run_group_fixed(r0, r1, y0, run_ids, seed, veh, tp, wind, sp, ep, lp, sigma, dt, n_steps, tick, stride,
-                        tol, hold, window_start, div_radius, early_stop, rec, met, status):
-        run_group(workspace(r0, r1, sp), r0, r1, y0, run_ids, seed, veh, TK, tp, wind, sp, EK, ep, LK, lp, sigma,
-                  dt, n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop, rec, met, status)
-
     def run_batch_fixed(y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, sigma, dt, n_steps, tick,
                         stride, tol, hold, window_start, div_radius, early_stop, rec, met, status):
         n = y0.shape[0]
         size = group_size(n)
         for g in prange(-(-n // size)):
-            group(g * size, min(n, (g + 1) * size), y0, run_ids, seed, veh, tp, wind, sp, ep, lp, sigma, dt,
-                  n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop, rec, met, status)
+            r0 = g * size
+            r1 = min(n, r0 + size)
+            run_group(workspace(r0, r1, sp), r0, r1, y0, run_ids, seed, veh, TK, tp, wind, sp, EK, ep, LK, lp,
+                      sigma, dt, n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop, rec, met,
+                      status)
 
     if namespace is None:
-        group = jit(hot=False)(run_group_fixed)
         return jit(hot=False, parallel=True)(run_batch_fixed)
-    group = _rebound(run_group_fixed, namespace, True)
     return _rebound(run_batch_fixed, namespace, True, parallel=True)
 
 
