@@ -228,7 +228,11 @@ R_YOLD = R_Y + N_STATE
 (R_SHELD, R_GX, R_GY, R_LAST_OUT, R_SIGN_PREV, R_NSIGN, R_SAT, R_EFFORT, R_MAXU, R_NDROP, R_NOUT, R_WSUM,
  R_WMAX, R_WN, R_U, R_XT, R_YT, R_RHO2, R_RUN, R_STEP, R_NEXT_TICK, R_NEXT_REC, R_REC, R_TICK, R_CODE,
  R_FLAG) = range(R_YOLD + N_STATE, R_YOLD + N_STATE + 26)
-R_VEH = R_FLAG + 1
+R_K1 = R_FLAG + 1  # the RK4 stages of the step in progress, and the state a stage is evaluated at
+R_K2 = R_K1 + N_STATE
+R_K3 = R_K2 + N_STATE
+R_YS = R_K3 + N_STATE
+R_VEH = R_YS + N_STATE
 R_TP = R_VEH + vehicle.N_PARAMS
 R_WIND = R_TP + targets.N_PARAMS
 R_SP = R_WIND + wind_model.N_PARAMS
@@ -271,23 +275,41 @@ def _col_compiled(W, row, n, l):
     return impl
 
 
+def _params(W, l):
+    """Lane ``l``'s parameter rows ``(veh, tp, wind, ep, lp)`` (views)."""
+    return (_col(W, R_VEH, vehicle.N_PARAMS, l), _col(W, R_TP, targets.N_PARAMS, l),
+            _col(W, R_WIND, wind_model.N_PARAMS, l), _col(W, R_EP, observers.N_PARAMS, l),
+            _col(W, R_LP, law_base.N_PARAMS, l))
+
+
+@overload(_params, inline="always", jit_options={"_nrt": True})
+def _params_compiled(W, l):
+    def impl(W, l):
+        return (_strided_view(W, R_VEH * LANES + l, vehicle.N_PARAMS, LANES),
+                _strided_view(W, R_TP * LANES + l, targets.N_PARAMS, LANES),
+                _strided_view(W, R_WIND * LANES + l, wind_model.N_PARAMS, LANES),
+                _strided_view(W, R_EP * LANES + l, observers.N_PARAMS, LANES),
+                _strided_view(W, R_LP * LANES + l, law_base.N_PARAMS, LANES))
+
+    return impl
+
+
+# One RK4 step of a lane is four stage functions, each run over all lanes before the next: a stage
+# is a chain of dependent operations (the law's exponential and divisions), and short loop bodies
+# let the processor overlap the chains of successive vectors of lanes (1.4x over one function per
+# step). Stages pass k1..k3 and the stage state through W; the numbers are those of one function.
+
 @jit
-def _lane_step(l, W, tk, ek, lk, sigma, dt, n_steps, lo2, hi2, div2, hold, window_start, early_stop):
-    """One RK4 step of lane ``l`` with its per-step metrics, in branch-free form."""
-    veh = _col(W, R_VEH, vehicle.N_PARAMS, l)
-    tp = _col(W, R_TP, targets.N_PARAMS, l)
-    wind = _col(W, R_WIND, wind_model.N_PARAMS, l)
-    ep = _col(W, R_EP, observers.N_PARAMS, l)
-    lp = _col(W, R_LP, law_base.N_PARAMS, l)
+def _stage1(l, W, tk, ek, lk, sigma, dt, n_steps, lo2, hi2, div2, hold, window_start, early_stop):
+    """Stage 1 of lane ``l``'s step: ``k1`` at the step's start, and the per-step metrics (branch-free)."""
+    veh, tp, wind, ep, lp = _params(W, l)
     ns = IE + observers.n_states(ek)
     y = _load(W, R_Y * LANES + l, LANES, ns)
     step = W[R_STEP * LANES + l]
     t = step * dt
-    s_held = W[R_SHELD * LANES + l]
-    gx = W[R_GX * LANES + l]
-    gy = W[R_GY * LANES + l]
     cont = W[R_SP * LANES + l] > 0.5
-    k1, u, xt, yt, rho2 = rhs(t, y, s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)
+    k1, u, xt, yt, rho2 = rhs(t, y, W[R_SHELD * LANES + l], cont, W[R_GX * LANES + l], W[R_GY * LANES + l], veh,
+                              tk, tp, wind, ek, ep, lk, lp)
     div = rho2 > div2
     inside = lo2 <= rho2 <= hi2 and sigma * yt < 0.0
     last_out = W[R_LAST_OUT * LANES + l] if (inside or div) else t
@@ -315,23 +337,49 @@ def _lane_step(l, W, tk, ek, lk, sigma, dt, n_steps, lo2, hi2, div2, hold, windo
     W[R_XT * LANES + l] = xt
     W[R_YT * LANES + l] = yt
     W[R_RHO2 * LANES + l] = rho2
-    # classical RK4 with the measurement and the gust held over the step
-    h = 0.5 * dt
-    k2 = rhs(t + h, _axpy(y, h, k1, ns), s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    k3 = rhs(t + h, _axpy(y, h, k2, ns), s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    k4 = rhs(t + dt, _axpy(y, dt, k3, ns), s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    yn = _rk4_sum(y, dt / 6.0, k1, k2, k3, k4, ns)
+    W[R_CODE * LANES + l] = DIVERGED if div else (NOT_CONVERGED if (end or stop) else GO)
+    _store(W, R_YOLD * LANES + l, LANES, y, ns)
+    _store(W, R_K1 * LANES + l, LANES, k1, ns)
+    _store(W, R_YS * LANES + l, LANES, _axpy(y, 0.5 * dt, k1, ns), ns)
+
+
+@jit
+def _stage(l, W, row_k, t_offset, a, tk, ek, lk, dt):
+    """Stage 2 or 3: ``k`` at ``t + t_offset`` and the stage state into row ``row_k``; the next
+    stage state ``y + a k``. The measurement and the gust are held over the step."""
+    veh, tp, wind, ep, lp = _params(W, l)
+    ns = IE + observers.n_states(ek)
+    t = W[R_STEP * LANES + l] * dt
+    k = rhs(t + t_offset, _load(W, R_YS * LANES + l, LANES, ns), W[R_SHELD * LANES + l],
+            W[R_SP * LANES + l] > 0.5, W[R_GX * LANES + l], W[R_GY * LANES + l], veh, tk, tp, wind, ek, ep, lk,
+            lp)[0]
+    _store(W, row_k * LANES + l, LANES, k, ns)
+    _store(W, R_YS * LANES + l, LANES, _axpy(_load(W, R_YOLD * LANES + l, LANES, ns), a, k, ns), ns)
+
+
+@jit
+def _stage4(l, W, tk, ek, lk, dt):
+    """Stage 4: ``k4``, the RK4 sum into ``R_Y``, the heading renormalised, the lane's code and
+    whether it needs attention (a recording, a clock tick, a finished run)."""
+    veh, tp, wind, ep, lp = _params(W, l)
+    ns = IE + observers.n_states(ek)
+    step = W[R_STEP * LANES + l]
+    k4 = rhs((step * dt) + dt, _load(W, R_YS * LANES + l, LANES, ns), W[R_SHELD * LANES + l],
+             W[R_SP * LANES + l] > 0.5, W[R_GX * LANES + l], W[R_GY * LANES + l], veh, tk, tp, wind, ek, ep, lk,
+             lp)[0]
+    yn = _rk4_sum(_load(W, R_YOLD * LANES + l, LANES, ns), dt / 6.0, _load(W, R_K1 * LANES + l, LANES, ns),
+                  _load(W, R_K2 * LANES + l, LANES, ns), _load(W, R_K3 * LANES + l, LANES, ns), k4, ns)
     # keep the heading vector on the unit circle (a projection: RK4's order is kept)
     nrm = 1.0 / math.sqrt(yn[IC] * yn[IC] + yn[IS] * yn[IS])
     finite = _finite(yn, ns) and math.isfinite(nrm)
-    _store(W, R_YOLD * LANES + l, LANES, y, ns)
     _store(W, R_Y * LANES + l, LANES, yn, ns)
     W[(R_Y + IC) * LANES + l] = yn[IC] * nrm
     W[(R_Y + IS) * LANES + l] = yn[IS] * nrm
-    code = DIVERGED if div else (NOT_CONVERGED if (end or stop) else (GO if finite else NON_FINITE))
+    code = W[R_CODE * LANES + l]
+    code = NON_FINITE if (code == GO and not finite) else code
     W[R_CODE * LANES + l] = code
     W[R_STEP * LANES + l] = step + 1.0
-    rec_due = step == W[R_NEXT_REC * LANES + l] and not div
+    rec_due = step == W[R_NEXT_REC * LANES + l] and code != DIVERGED
     tick_due = step + 1.0 == W[R_NEXT_TICK * LANES + l]
     W[R_FLAG * LANES + l] = 1.0 if (code != GO or rec_due or tick_due) else 0.0
 
@@ -503,7 +551,13 @@ def run_group(W, r0, r1, y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, l
         nxt += 1
     while nl > 0:
         for l in range(nl):
-            _lane_step(l, W, tk, ek, lk, sigma, dt, n_steps, lo2, hi2, div2, hold, window_start, early_stop)
+            _stage1(l, W, tk, ek, lk, sigma, dt, n_steps, lo2, hi2, div2, hold, window_start, early_stop)
+        for l in range(nl):
+            _stage(l, W, R_K2, 0.5 * dt, 0.5 * dt, tk, ek, lk, dt)
+        for l in range(nl):
+            _stage(l, W, R_K3, 0.5 * dt, dt, tk, ek, lk, dt)
+        for l in range(nl):
+            _stage4(l, W, tk, ek, lk, dt)
         # the lanes that need attention, last first (a finished lane takes the last lane's place)
         for l in range(nl - 1, -1, -1):
             if W[R_FLAG * LANES + l] == 0.0:
@@ -641,7 +695,8 @@ def custom_kernel(law_fn, tk: int, ek: int, compiled: bool = True):
     ns: dict = {"guidance_control": _rebound(guidance_control, {"custom_law": law_fn}, compiled)}
     ns["rhs"] = _rebound(rhs, ns, compiled)
     ns["derivative"] = _rebound(derivative, ns, compiled)
-    ns["_lane_step"] = _rebound(_lane_step, ns, compiled)
+    for name in ("_stage1", "_stage", "_stage4"):
+        ns[name] = _rebound(globals()[name], ns, compiled)
     ns["run_group"] = _rebound(run_group, ns, compiled)
     if compiled:
         return _compile_fixed(int(tk), int(ek), CUSTOM, ns), ns["derivative"]
