@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from loiter import _vmath, engine
+from loiter._jit import jit
 from loiter.batch import Batch
 from loiter.scenario import load_scenario
-from loiter._jit import jit
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -52,6 +52,32 @@ def test_branch_free_exp_special_values():
     assert 0.0 < got[7] <= 1e-323  # gradual underflow: exp(-745) is the smallest subnormal
     assert got[8] == 0.0
     assert got[9] == pytest.approx(math.e, rel=2.3e-16)
+
+
+@jit(hot=False)
+def _fma_array(a, b, c):
+    out = np.empty_like(a)
+    for i in range(a.size):
+        out[i] = _vmath.fma(a[i], b[i], c[i])
+    return out
+
+
+def test_fma_rounds_once_compiled_and_interpreted_alike():
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(-2.0, 2.0, (2, 2000))
+    c = -a * b + rng.normal(0.0, 1e-15, 2000)  # cancellation: where one rounding shows
+    got = _fma_array(a, b, c)
+    interp = np.array([_vmath.fma(*v) for v in zip(a, b, c)])
+    assert np.array_equal(got, interp)
+    assert np.count_nonzero(got != a * b + c) > 1000  # not the twice-rounded a * b + c
+    x = 1.0 + 2.0**-30  # x * x = 1 + 2**-29 + 2**-60: the last term is only kept by a fused op
+    assert _vmath.fma(x, x, -(x * x)) == 2.0**-60 == _fma_array(*(np.array([v]) for v in (x, x, -(x * x))))[0]
+    special = [(np.inf, 1.0, 1.0), (np.inf, 0.0, 1.0), (1.0, 1.0, np.nan), (1e308, 10.0, 0.0), (-1e308, 10.0, 0.0),
+               (-0.0, 1.0, -0.0), (1.0, -1.0, 1.0), (1e-300, 1e-300, 0.0)]
+    for v in special:
+        want = _fma_array(*(np.array([x]) for x in v))[0]
+        assert _equal(np.array(_vmath.fma(*v)), np.array(want)) and math.copysign(1, _vmath.fma(*v)) == \
+            math.copysign(1, want), v
 
 
 def test_exp_in_the_interpreter_is_the_same_function():

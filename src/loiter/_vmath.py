@@ -14,6 +14,7 @@ Accuracy: within 2 ulp of the correctly rounded value on the whole double range 
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 from llvmlite import ir
@@ -54,24 +55,62 @@ def _pow2_compiled(k):
     return impl
 
 
+@intrinsic
+def _fma_llvm(typingctx, a, b, c):
+    """LLVM's ``fma`` intrinsic: one ``vfmadd`` where the CPU has FMA, vectorisable."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+def fma(a, b, c):
+    """``a * b + c`` with a single rounding (IEEE fused multiply-add).
+
+    Compiled code calls the hardware instruction; interpreted (``NUMBA_DISABLE_JIT``) it is
+    computed exactly in rationals, so both give the same bits. The engine calls it explicitly rather
+    than letting LLVM contract ``a * b + c`` (fast-math ``contract``): what LLVM contracts depends on
+    how a kernel was inlined and vectorised, and the kernels must agree bit for bit.
+    """
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        return a * b + c
+    exact = Fraction(a) * Fraction(b) + Fraction(c)
+    if exact == 0:
+        return a * b + c  # the sign of zero, as the hardware gives it
+    try:
+        return float(exact)
+    except OverflowError:
+        return math.inf if exact > 0 else -math.inf
+
+
+@overload(fma, inline="always")
+def _fma_compiled(a, b, c):
+    def impl(a, b, c):
+        return _fma_llvm(float(a), float(b), float(c))
+
+    return impl
+
+
 @jit(inline="always")
 def exp(x):
     """``e**x`` in branch-free arithmetic (see the module docstring)."""
     xc = min(max(x, -746.0), 710.0)
-    k = (xc * _INV_LN2 + _ROUND) - _ROUND
-    r = (xc - k * _LN2_HI) - k * _LN2_LO  # |r| <= ln2 / 2
-    # Taylor polynomial of degree 13 (error < 1e-17 on |r| <= ln2/2), evaluated by Estrin's scheme:
-    # a tree of depth 4 instead of Horner's chain of 13, which shortens the latency a loop over
-    # lanes waits for (the right-hand side evaluates it once per RK4 stage)
+    k = fma(xc, _INV_LN2, _ROUND) - _ROUND
+    r = fma(-k, _LN2_LO, fma(-k, _LN2_HI, xc))  # |r| <= ln2 / 2
+    # Taylor polynomial of degree 13 (error < 1e-17 on |r| <= ln2/2), evaluated by Estrin's scheme
+    # in fused multiply-adds: a tree of depth 4 instead of Horner's chain of 13, which shortens the
+    # latency a loop over lanes waits for (the right-hand side evaluates it once per RK4 stage)
     c = _INV_FACT
     r2 = r * r
     r4 = r2 * r2
     r8 = r4 * r4
-    q0 = (c[0] + c[1] * r) + (c[2] + c[3] * r) * r2
-    q1 = (c[4] + c[5] * r) + (c[6] + c[7] * r) * r2
-    q2 = (c[8] + c[9] * r) + (c[10] + c[11] * r) * r2
-    q3 = c[12] + c[13] * r
-    p = (q0 + q1 * r4) + (q2 + q3 * r4) * r8
+    q0 = fma(fma(c[3], r, c[2]), r2, fma(c[1], r, c[0]))
+    q1 = fma(fma(c[7], r, c[6]), r2, fma(c[5], r, c[4]))
+    q2 = fma(fma(c[11], r, c[10]), r2, fma(c[9], r, c[8]))
+    q3 = fma(c[13], r, c[12])
+    p = fma(fma(q3, r4, q2), r8, fma(q1, r4, q0))
     # 2**k in two halves so that each is a normal number over the whole clamped range
     k1 = (0.5 * k + _ROUND) - _ROUND
     k1 = k1 - 1.0 if k1 > 0.5 * k else k1  # floor(k / 2) (k is an integer)

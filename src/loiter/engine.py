@@ -30,10 +30,11 @@ from scipy.integrate import solve_ivp
 
 from . import observers, sensor, targets, vehicle
 from . import wind as wind_model
+from ._jit import jit
+from ._vmath import fma
 from .guidance import base as law_base
 from .guidance import control as guidance_control
 from .guidance.custom import CUSTOM
-from ._jit import jit
 from .targets import target_state
 from .wind import gust_update
 
@@ -99,17 +100,20 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
 def _axpy(y, a, k, n):
     """``y + a k`` for state tuples, on the first ``n`` entries (the rest of ``y`` is kept: the
     padding after the observer's own states costs nothing when ``n`` is a compile-time constant)."""
-    return (y[0] + a * k[0], y[1] + a * k[1], y[2] + a * k[2], y[3] + a * k[3], y[4] + a * k[4],
-            y[5] + a * k[5], y[6] + a * k[6] if n > 6 else y[6], y[7] + a * k[7] if n > 7 else y[7],
-            y[8] + a * k[8] if n > 8 else y[8], y[9] + a * k[9] if n > 9 else y[9],
-            y[10] + a * k[10] if n > 10 else y[10], y[11] + a * k[11] if n > 11 else y[11],
-            y[12] + a * k[12] if n > 12 else y[12], y[13] + a * k[13] if n > 13 else y[13],
-            y[14] + a * k[14] if n > 14 else y[14])
+    return (fma(a, k[0], y[0]), fma(a, k[1], y[1]), fma(a, k[2], y[2]), fma(a, k[3], y[3]),
+            fma(a, k[4], y[4]), fma(a, k[5], y[5]), _axpy1(6, y, a, k, n), _axpy1(7, y, a, k, n),
+            _axpy1(8, y, a, k, n), _axpy1(9, y, a, k, n), _axpy1(10, y, a, k, n), _axpy1(11, y, a, k, n),
+            _axpy1(12, y, a, k, n), _axpy1(13, y, a, k, n), _axpy1(14, y, a, k, n))
+
+
+@jit
+def _axpy1(m, y, a, k, n):
+    return fma(a, k[m], y[m]) if n > m else y[m]
 
 
 @jit
 def _rk4(m, y, h6, k1, k2, k3, k4, n):
-    return y[m] + h6 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m]) if n > m else y[m]
+    return fma(h6, fma(2.0, k2[m] + k3[m], k1[m]) + k4[m], y[m]) if n > m else y[m]
 
 
 @jit
