@@ -100,14 +100,14 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
 def _axpy(y, a, k, n):
     """``y + a k`` for state tuples, on the first ``n`` entries (the rest of ``y`` is kept: the
     padding after the observer's own states costs nothing when ``n`` is a compile-time constant)."""
-    return (fma(a, k[0], y[0]), fma(a, k[1], y[1]), fma(a, k[2], y[2]), fma(a, k[3], y[3]),
-            fma(a, k[4], y[4]), fma(a, k[5], y[5]), _axpy1(6, y, a, k, n), _axpy1(7, y, a, k, n),
-            _axpy1(8, y, a, k, n), _axpy1(9, y, a, k, n), _axpy1(10, y, a, k, n), _axpy1(11, y, a, k, n),
-            _axpy1(12, y, a, k, n), _axpy1(13, y, a, k, n), _axpy1(14, y, a, k, n))
+    return (_axpy_m(0, y, a, k, n), _axpy_m(1, y, a, k, n), _axpy_m(2, y, a, k, n), _axpy_m(3, y, a, k, n),
+            _axpy_m(4, y, a, k, n), _axpy_m(5, y, a, k, n), _axpy_m(6, y, a, k, n), _axpy_m(7, y, a, k, n),
+            _axpy_m(8, y, a, k, n), _axpy_m(9, y, a, k, n), _axpy_m(10, y, a, k, n), _axpy_m(11, y, a, k, n),
+            _axpy_m(12, y, a, k, n), _axpy_m(13, y, a, k, n), _axpy_m(14, y, a, k, n))
 
 
 @jit
-def _axpy1(m, y, a, k, n):
+def _axpy_m(m, y, a, k, n):
     return fma(a, k[m], y[m]) if n > m else y[m]
 
 
