@@ -62,6 +62,11 @@ def _fma_array(a, b, c):
     return out
 
 
+def _fma_one(a, b, c):
+    """One compiled fma."""
+    return _fma_array(np.array([a]), np.array([b]), np.array([c]))[0]
+
+
 def test_fma_rounds_once_compiled_and_interpreted_alike():
     rng = np.random.default_rng(3)
     a, b = rng.uniform(-2.0, 2.0, (2, 2000))
@@ -71,13 +76,12 @@ def test_fma_rounds_once_compiled_and_interpreted_alike():
     assert np.array_equal(got, interp)
     assert np.count_nonzero(got != a * b + c) > 1000  # not the twice-rounded a * b + c
     x = 1.0 + 2.0**-30  # x * x = 1 + 2**-29 + 2**-60: the last term is only kept by a fused op
-    assert _vmath.fma(x, x, -(x * x)) == 2.0**-60 == _fma_array(*(np.array([v]) for v in (x, x, -(x * x))))[0]
+    assert _vmath.fma(x, x, -(x * x)) == 2.0**-60 == _fma_one(x, x, -(x * x))
     special = [(np.inf, 1.0, 1.0), (np.inf, 0.0, 1.0), (1.0, 1.0, np.nan), (1e308, 10.0, 0.0), (-1e308, 10.0, 0.0),
                (-0.0, 1.0, -0.0), (1.0, -1.0, 1.0), (1e-300, 1e-300, 0.0)]
     for v in special:
-        want = _fma_array(*(np.array([x]) for x in v))[0]
-        assert _equal(np.array(_vmath.fma(*v)), np.array(want)) and math.copysign(1, _vmath.fma(*v)) == \
-            math.copysign(1, want), v
+        got, want = _vmath.fma(*v), _fma_one(*v)
+        assert _equal(np.array(got), np.array(want)) and math.copysign(1, got) == math.copysign(1, want), v
 
 
 def test_exp_in_the_interpreter_is_the_same_function():
