@@ -275,3 +275,31 @@ def test_figure_is_written(tmp_path):
     png = paths[0].read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
     assert paths[1].stat().st_size > 5_000
+
+
+def test_flying_a_law_does_not_import_the_checks():
+    """The synthesis is a package: flying the time-optimal law (or the fast law) loads the feedback and
+    the closed form it needs, never the HJB solver or the Dubins check (a fresh interpreter)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np, loiter\n"
+        "from loiter import simulate\n"
+        "sc = loiter.Scenario().replace(guidance={'law': 'time_optimal', 'delta': 0.05}, **{'run.horizon': 60.0})\n"
+        "ds = simulate(sc)\n"
+        "assert np.isfinite(ds.u.values).any()\n"
+        "simulate(sc.replace(guidance={'law': 'fast'}))\n"
+        "mods = sorted(m for m in sys.modules if m.startswith('loiter.synthesis'))\n"
+        "print(' '.join(mods))\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False, timeout=600)
+    assert res.returncode == 0, res.stderr
+    loaded = res.stdout.split()
+    assert "loiter.synthesis.feedback" in loaded
+    assert "loiter.synthesis.hjb" not in loaded and "loiter.synthesis.dubins" not in loaded
+    # and the lazy package attributes still reach the checks
+    assert syn.min_time_hjb.__module__ == "loiter.synthesis.hjb"
+    assert syn.min_time_dubins.__module__ == "loiter.synthesis.dubins"
+    with pytest.raises(AttributeError, match="no attribute"):
+        _ = syn.not_a_name

@@ -27,7 +27,8 @@ def command(n, extent, n_check, out, force):
     import numpy as np
 
     from ..figures.synthesis import draw_synthesis
-    from ..synthesis import min_time, min_time_dubins
+    from ..synthesis.closed_form import min_time
+    from ..synthesis.dubins import min_time_dubins
 
     with guard:
         paths = draw_synthesis(out, n=n, extent=extent)

@@ -15,10 +15,10 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from loiter import synthesis as syn
+from loiter.synthesis import closed_form, curves
 from loiter._io import atomic_write
 
-#: Fill colour of each word of :data:`loiter.synthesis.WORDS`, in order.
+#: Fill colour of each word of :data:`loiter.synthesis.closed_form.WORDS`, in order.
 _COLOURS = ("#ffffff", "#9e9e9e", "#404040", "#fdd9a8", "#f2a7c3", "#c7e9c0", "#c6dbef")
 _STARTS_FULL = ((-5.0, 0.0), (-5.0, 3.0), (-4.5, -3.5), (-2.5, 4.0), (4.0, 1.0), (3.5, -2.5))
 _STARTS_ZOOM = ((-1.2, -0.5), (-1.0, 0.3), (0.5, 1.5), (0.3, -1.5), (-1.5, 2.0), (1.2, 0.4))
@@ -28,10 +28,10 @@ _ZOOM = (-2.6, 1.6, -1.6, 3.2)
 def _panel(ax, box, n, starts, level_step):
     x0, x1, y0, y1 = box
     xg, yg = np.linspace(x0, x1, n), np.linspace(y0, y1, n)
-    ax.imshow(syn.region_map(xg, yg), origin="lower", extent=box, interpolation="nearest",
+    ax.imshow(closed_form.region_map(xg, yg), origin="lower", extent=box, interpolation="nearest",
               cmap=ListedColormap(_COLOURS), vmin=-0.5, vmax=len(_COLOURS) - 0.5, aspect="equal")
     X, Y = np.meshgrid(xg, yg)
-    T = syn.min_time(X, Y)
+    T = closed_form.min_time(X, Y)
     levels = np.arange(level_step, T.max(), level_step)
     cs = ax.contour(X, Y, T, levels=levels, colors="k", linewidths=0.4, alpha=0.45)
     ax.clabel(cs, levels[1::2], fontsize=6, fmt="%g")
@@ -39,14 +39,14 @@ def _panel(ax, box, n, starts, level_step):
     ang = np.linspace(0.0, 2.0 * np.pi, 361)
     ax.plot(2 * np.cos(ang), 1 + 2 * np.sin(ang), color="0.35", lw=0.6, ls=":")
     ax.plot(2 * np.cos(ang), -1 + 2 * np.sin(ang), color="0.35", lw=0.6, ls=":")
-    for name, pts in syn.switching_curves(extent=max(abs(x0), abs(x1))).items():
+    for name, pts in curves.switching_curves(extent=max(abs(x0), abs(x1))).items():
         ax.plot(pts[:, 0], pts[:, 1], color="k", lw=2.4 if name == "singular_arc" else 1.4)
-    for pts in syn.cut_locus(extent=max(abs(x0), abs(x1))).values():
+    for pts in curves.cut_locus(extent=max(abs(x0), abs(x1))).values():
         ax.plot(pts[:, 0], pts[:, 1], color="#d62728", lw=1.5, ls="--")
-    b = syn.barrier()
+    b = curves.barrier()
     ax.plot(b[:, 0], b[:, 1], color="#7b3294", lw=2.6, ls=(0, (1, 1.2)))
     for xs, ys in starts:
-        path = syn.optimal_trajectory(xs, ys)
+        path = closed_form.optimal_trajectory(xs, ys)
         ax.plot(path[:, 0], path[:, 1], color="#08519c", lw=1.1)
         ax.plot(xs, ys, "o", color="#08519c", ms=3.5)
     ax.plot(0.0, -1.0, "*", color="#ffbf00", mec="k", mew=0.7, ms=13, zorder=5)
@@ -72,7 +72,7 @@ def plot_synthesis(*, n: int = 401, extent: float = 6.0) -> Figure:
     left.set_title("time-optimal synthesis to the CCW loiter point (0, -r)")
     _panel(right, _ZOOM, n, _STARTS_ZOOM, 0.5)
     right.set_title("inside the disks |(x~, y~ ± r)| < 2r")
-    handles = [Patch(facecolor=c, edgecolor="0.5", label=w) for w, c in zip(syn.WORDS, _COLOURS) if w][::-1]
+    handles = [Patch(facecolor=c, edgecolor="0.5", label=w) for w, c in zip(closed_form.WORDS, _COLOURS) if w][::-1]
     handles += [
         Line2D([], [], color="k", lw=2.4, label="singular arc (u = 0)"),
         Line2D([], [], color="k", lw=1.4, label="switching curves (Γ arcs, C1)"),

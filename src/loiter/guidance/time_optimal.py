@@ -1,7 +1,7 @@
 """The time-optimal feedback ``u*(x~, y~)`` of the reduced system as a guidance law (paper §4).
 
 The synthesis itself (the paper's Figure 1, docs/theory.md §6) lives in :mod:`loiter.synthesis`; this law
-flies its compiled scalar form :func:`loiter.synthesis.u_star_scalar` on the estimate
+flies its compiled scalar form :func:`loiter.synthesis.feedback.u_star_scalar` on the estimate
 ``(ẑ2, ẑ3) = (x̂~, ŷ~)``: the first control of the minimum-time word from the estimated state,
 ``+umax`` (L), ``0`` (S, the singular arc: straight at the target) or ``-umax`` (R). CCW:
 ``u = u*(x~, y~)``; CW is the mirror ``u = -u*(x~, -y~)``.
@@ -38,7 +38,7 @@ import numpy as np
 from pydantic import Field
 
 from .._jit import jit
-from ..synthesis import u_star_scalar
+from ..synthesis.feedback import u_star_scalar
 from ..units import Normalisation
 from .base import LawBase
 
