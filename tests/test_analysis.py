@@ -61,9 +61,11 @@ def test_linearisation_matches_the_error_matrix_and_finds_the_centre_manifold():
     assert np.all(ds.smooth.values)
 
 
-def test_linearisation_refuses_other_observers():
+def test_linearisation_takes_other_observers_but_no_alpha_for_them():
+    ds = linearize(Scenario().replace(observer={"kind": "state_feedback"}))
+    assert ds.sizes["alpha"] == 1 and int(ds.centre_dim[0]) == 2
     with pytest.raises(ConfigError, match="luenberger"):
-        linearize(Scenario().replace(observer={"kind": "state_feedback"}))
+        linearize(Scenario().replace(observer={"kind": "state_feedback"}), alphas=(3.0,))
 
 
 def test_basin_fraction_grows_with_alpha(tmp_path):

@@ -1,4 +1,5 @@
-"""``loiter linearize``: eigenvalues of the coupled loop at the target point against α."""
+"""``loiter linearize``: Jacobian and eigenvalues of the closed loop at the target point (against α
+for the paper's observer)."""
 
 from __future__ import annotations
 
@@ -12,30 +13,36 @@ from ._common import OutDir, load_scenario_arg, scenario_argument, verbosity_opt
 @click.command(name="linearize")
 @scenario_argument
 @click.option("--alpha", "alphas", type=float, multiple=True,
-              help="Observer gain; repeat for several (default 0.1 0.3 1 3 10 30).")
+              help="Gain of the paper's observer; repeat for several (default 0.1 0.3 1 3 10 30). "
+                   "Other observers are linearised with their own parameters.")
 @click.option("--out", "out", type=click.Path(path_type=Path), default=None, metavar="DIR",
               help="Also write OUT/linearize.nc (default: print only).")
 @click.option("--force", is_flag=True, help="Write into --out even if it already holds files.")
 @verbosity_options
 def command(scenario, alphas, out, force):
-    """Eigenvalues of the coupled loop at the target point P* against α (paper §3), for the
-    guidance law of SCENARIO (default: the law of [3]).
+    """Jacobian and eigenvalues of the closed loop at the target point P* (paper §3), for the
+    observer and guidance law of SCENARIO (default: the paper's observer against α, the law of [3]).
 
-    Reports the slowest decay rate of the observer error block M(u*), of the state-feedback block,
-    and whether a centre manifold governs convergence (eigenvalues on the imaginary axis).
+    Any observer and any law: the Jacobian is taken of the engine's own right-hand side, gain states
+    of the Kalman-like observer and the EKF included (at their stationary value on the circle).
+    Reports the slowest decay rate of the observer error block, of the state-feedback block, and
+    whether a centre manifold governs convergence (eigenvalues on the imaginary axis); --out also
+    writes the Jacobian.
     """
     guard = OutDir(out, force=force) if out is not None else None
     sc = load_scenario_arg(scenario)
     from ..analysis.linearize import linearize as run
 
     ds = run(sc, alphas) if alphas else run(sc)
-    click.echo(f"linearisation at P* of law {ds.attrs['guidance']!r} ({ds.attrs['direction']}); rates in 1/(R/v)")
+    click.echo(f"linearisation at P* of law {ds.attrs['guidance']!r} ({ds.attrs['direction']}), observer "
+               f"{ds.attrs['observer']!r}; rates in 1/(R/v); states {', '.join(map(str, ds.row.values))}")
     click.echo(f"{'alpha':>8}  {'error rate':>10}  {'feedback rate':>13}  centre  eigenvalues")
-    for a in ds.alpha.values:
-        d = ds.sel(alpha=a)
+    for i in range(ds.sizes["alpha"]):
+        d = ds.isel(alpha=i)
+        a = float(d.alpha)
         ev = "  ".join(f"{z.real:+.4f}{z.imag:+.4f}j" for z in d.eigenvalues.values)
-        click.echo(f"{a:8.3g}  {float(d.error_rate):10.4f}  {abs(float(d.feedback_rate)):13.4f}  "
-                   f"{int(d.centre_dim):6d}  {ev}")
+        click.echo(f"{'-' if a != a else f'{a:.3g}':>8}  {float(d.error_rate):10.4f}  "
+                   f"{abs(float(d.feedback_rate)):13.4f}  {int(d.centre_dim):6d}  {ev}")
     if int(ds.centre_dim.max()) > 0:
         click.echo("centre manifold: eigenvalues on the imaginary axis -> the linearisation is inconclusive and "
                    "convergence is slower than exponential (like 1/ln t for the law of [3]; docs/theory.md §4)")
