@@ -3,6 +3,7 @@ for the paper's observer)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
@@ -41,7 +42,7 @@ def command(scenario, alphas, out, force):
         d = ds.isel(alpha=i)
         a = float(d.alpha)
         ev = "  ".join(f"{z.real:+.4f}{z.imag:+.4f}j" for z in d.eigenvalues.values)
-        click.echo(f"{'-' if a != a else f'{a:.3g}':>8}  {float(d.error_rate):10.4f}  "
+        click.echo(f"{'-' if math.isnan(a) else f'{a:.3g}':>8}  {float(d.error_rate):10.4f}  "
                    f"{abs(float(d.feedback_rate)):13.4f}  {int(d.centre_dim):6d}  {ev}")
     if int(ds.centre_dim.max()) > 0:
         click.echo("centre manifold: eigenvalues on the imaginary axis -> the linearisation is inconclusive and "
