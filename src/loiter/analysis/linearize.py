@@ -63,15 +63,16 @@ _SMOOTH_STEP, _SMOOTH_TOL = 1e-6, 1e-3
 
 
 def engine_derivative(pre, deriv, t: float, y: np.ndarray, gx: float = 0.0, gy: float = 0.0):
-    """The one call of the engine's right-hand side in this module: ``(dy, u)`` at the world state ``y``.
+    """The one call of the engine's right-hand side (here and in :mod:`loiter.analysis.nlsys`):
+    ``(dy, u, xt, yt, rho2)`` at the world state ``y``.
 
     Continuous exact measurement (``s = ρ²``), the scenario's packed components; ``(gx, gy)`` is a
     wind added to the steady one (the engine's gust arguments).
     """
     dy = np.empty(y.size)
-    u, _, _, _ = deriv(t, y, dy, 0.0, True, gx, gy, pre.veh[0], pre.tk, pre.tp[0], pre.wind[0], pre.ek,
-                       pre.ep[0], pre.lk, pre.lp[0])
-    return dy, float(u)
+    u, xt, yt, rho2 = deriv(t, y, dy, 0.0, True, gx, gy, pre.veh[0], pre.tk, pre.tp[0], pre.wind[0], pre.ek,
+                            pre.ep[0], pre.lk, pre.lp[0])
+    return dy, float(u), float(xt), float(yt), float(rho2)
 
 
 class _Reduced:
@@ -123,7 +124,7 @@ class _Reduced:
 
     def __call__(self, q, d=(0.0, 0.0)):
         q = np.asarray(q, float)
-        dy, u = engine_derivative(self.pre, self.deriv, self.t, self.lift(q), d[0], d[1])
+        dy, u, _, _, _ = engine_derivative(self.pre, self.deriv, self.t, self.lift(q), d[0], d[1])
         px, py = q[0], q[1]
         out = np.empty(self.n)
         out[0] = dy[engine.IC] * px + dy[engine.IS] * py + dy[engine.IX]
