@@ -145,3 +145,17 @@ def test_recording_metrics_equal_the_engine_metrics_at_stride_one():
     keep = [j for j, f in enumerate(engine.MET_FIELDS)
             if f not in ("dropped", "outliers", "max_stiffness_dt", "dt_used")]
     np.testing.assert_allclose(met[:, keep], met2[:, keep], rtol=1e-12, atol=1e-12)
+
+
+def test_settle_time_of_the_recording_is_the_engine_settle_time():
+    """metrics.settle_time (from a dataset) uses the one Python definition of convergence
+    (metrics.on_loiter, metrics.settled); at stride 1 it is the engine's per-step settle time."""
+    from loiter import metrics, simulate
+
+    sc = Scenario().replace(**{"run.horizon": 400.0, "run.stride": 1, "run.tolerance": 0.15,
+                               "initial.position": [[-1000.0, 400.0], [300.0, -200.0], [0.0, 50.0]],
+                               "initial.heading": [0.0, 90.0, 180.0]})
+    ds = simulate(sc)
+    engine_t = ds.settle_time.values
+    assert np.isfinite(engine_t).any() and np.isnan(engine_t).any()  # both outcomes exercised
+    np.testing.assert_allclose(metrics.settle_time(ds, 0.15), engine_t, rtol=0, atol=1e-9, equal_nan=True)

@@ -1,5 +1,7 @@
 """Per-run figures of merit, from a recording (for the reference path; the engine accumulates the
-same quantities at every step, see :data:`loiter.engine.MET_FIELDS`).
+same quantities at every step, see :data:`loiter.engine.MET_FIELDS`). The convergence test and the
+settle rule are defined once, :func:`on_loiter` and :func:`settled`, for both the recording metrics
+and :func:`settle_time`.
 
 Convergence: the drone is *on the loiter* when ``|ρ - R| ≤ tol R`` and the target is on the
 loiter side (``σ y~ < 0``); it has *converged* once it stays there for at least one revolution
@@ -23,6 +25,21 @@ def reduced_from_recording(rec: np.ndarray):
     return c * px + s * py, -s * px + c * py, px**2 + py**2
 
 
+def on_loiter(radius_error, yt, sigma: float, tol):
+    """The convergence test, the one Python definition: ``|ρ - R| ≤ tol`` and the target on the loiter
+    side (``σ y~ < 0``). ``radius_error`` and ``tol`` in one unit (the engine's compiled per-step test
+    is the same test, evaluated at every step)."""
+    return (np.abs(radius_error) <= tol) & (sigma * yt < 0)
+
+
+def settled(t: np.ndarray, inside: np.ndarray, hold: float) -> tuple[float, bool]:
+    """``(last_out, converged)`` of one run's samples: the last time it was not on the loiter (0 if
+    never) and whether it stayed there for at least ``hold`` until the last sample ``t[-1]``."""
+    out = np.flatnonzero(~inside)
+    last_out = t[out[-1]] if out.size else 0.0
+    return last_out, bool(t[-1] - last_out >= hold)
+
+
 def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
     """``(met, status)`` with the layout of the engine's outputs, from recordings ``(n, n_rec, N_REC)``."""
     n, n_rec, _ = rec.shape
@@ -39,13 +56,11 @@ def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
         last = np.flatnonzero(ok)[-1] if ok.any() else 0
         rho = np.sqrt(rho2[i, : last + 1])
         rad = rho - 1.0
-        inside = (np.abs(rad) <= pre.tol) & (pre.sigma * yt[i, : last + 1] < 0)
-        out = np.flatnonzero(~inside)
-        last_out = t[out[-1]] if out.size else 0.0
+        last_out, stays = settled(t[: last + 1], on_loiter(rad, yt[i, : last + 1], pre.sigma, pre.tol), pre.hold)
         t_end = t[last]
         if last < n_rec - 1:
             status[i] = engine.DIVERGED if np.isfinite(rec[i, last]).all() and rho[-1] > 1 else engine.NON_FINITE
-        elif t_end - last_out >= pre.hold:
+        elif stays:
             status[i] = engine.CONVERGED
         ui = u[i, :last]
         err = np.sqrt((zh[i, last, 0] - rho2[i, last]) ** 2 + (zh[i, last, 1] - xt[i, last]) ** 2
@@ -64,15 +79,16 @@ def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
 
 def settle_time(ds, tol: float) -> np.ndarray:
     """Per run: the time [s] after which the drone stays within ``tol`` (fraction of ``R``) of the
-    loiter circle on the loiter side, from the recording; NaN if it does not by the end."""
+    loiter circle on the loiter side for a revolution, from the recording (:func:`on_loiter`,
+    :func:`settled`); NaN if it does not by the end."""
     R = float(ds.attrs["loiter_radius_m"])
     sigma = 1.0 if ds.attrs.get("direction", "ccw") == "ccw" else -1.0
     t = ds["time"].values
-    inside = (np.abs(ds["circle_dist"].values) <= tol * R) & (sigma * ds["yt"].values < 0)
+    hold = 2 * np.pi * float(ds.attrs["time_scale_s"])
+    inside = on_loiter(ds["circle_dist"].values, ds["yt"].values, sigma, tol * R)
     out = np.full(inside.shape[0], np.nan)
     for i, row in enumerate(inside):
-        bad = np.flatnonzero(~row)
-        last = t[bad[-1]] if bad.size else t[0]
-        if bad.size == 0 or (bad[-1] < row.size - 1 and t[-1] - last >= 2 * np.pi * float(ds.attrs["time_scale_s"])):
-            out[i] = last
+        last_out, stays = settled(t, row, hold)
+        if stays:
+            out[i] = last_out
     return out
