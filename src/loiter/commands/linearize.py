@@ -47,6 +47,9 @@ def command(scenario, alphas, out, force):
     if int(ds.centre_dim.max()) > 0:
         click.echo("centre manifold: eigenvalues on the imaginary axis -> the linearisation is inconclusive and "
                    "convergence is slower than exponential (like 1/ln t for the law of [3]; docs/theory.md §4)")
+    if float(ds.equilibrium_residual.max()) > 1e-8:
+        click.echo(f"warning: P* is not an equilibrium of this loop (max |q'| = {float(ds.equilibrium_residual.max()):.2g}); "
+                   "the linearisation is about a point the loop does not rest at")
     if not bool(ds.smooth.all()):
         click.echo("warning: the law is not differentiable at P*; these eigenvalues are not meaningful")
     if guard is not None:
