@@ -307,3 +307,34 @@ def test_energy_identity_along_the_default_runs(name, half_step):
         rhs = -2.0 * sc.observer.alpha * np.trapezoid(e[..., 0] ** 2, t, axis=-1)
         np.testing.assert_allclose(lhs, rhs, rtol=1e-4)
         assert np.all(lhs < 0)
+
+
+# --- the paper's observer: how much |e| can grow in the discrete run ---------------------------------
+
+def _growth(en):
+    """The largest rise of |e| (runs x samples) above its running minimum, relative to |e(0)|."""
+    return ((en[:, 1:] - np.minimum.accumulate(en, axis=1)[:, :-1]).max(axis=1) / en[:, 0]).max()
+
+
+@pytest.mark.parametrize("name", ["default", "paper-fig3-alpha0.1"])
+def test_the_papers_observer_error_grows_by_rk4s_truncation_error_only(name, half_step):
+    """The recorded e = ẑ - z(x) is the difference of two RK4 solutions (the observer's state and
+    the world-frame state the truth is computed from), each within O(dt⁴) of the exact flow, along
+    which |e| never grows (paper eq. 8: d|e|²/dt = -2α e1²). So the discrete |e| can rise above its
+    running minimum by at most twice the global error of e, O(dt⁴), and not by more: the largest rise
+    falls 16-fold per halving of the step (dt, dt/2, dt/4; measured: ratios 15.4–17.6, the rise
+    2.4e-7 |e(0)| at the HALE step, α = 30), so it is RK4's truncation error, not an instability and
+    not round-off. (docs/batch-engine.md: the bound.)"""
+    sc = HALE if name == "default" else load_scenario(scenarios_dir() / f"{name}.toml")
+    T = sc.normalisation().time
+    sc = sc.replace(**{"run.stride": 1, "run.horizon": 300 * T})
+    rise = []
+    for k in range(3):
+        with half_step(k):
+            ds = loiter.simulate(sc)
+        assert np.all(ds["dt_used"].values == sc.run.dt / sc.normalisation().time / 2**k), name  # no re-run
+        rise.append(_growth(np.linalg.norm(ds["zhat"].values - ds["z"].values, axis=-1)))
+    assert rise[0] > 1e-12, rise  # a rise well above round-off to measure
+    assert rise[0] < 1e-5, rise
+    for a, b in zip(rise, rise[1:]):
+        assert 16 / 1.5 < a / b < 16 * 1.5, rise

@@ -85,6 +85,29 @@ def test_each_observers_local_stiffness_bounds_its_jacobian(cfg):
     assert worst > 0.2  # a bound, but not a vacuous one
 
 
+def test_the_error_matrix_bound_holds_and_is_tight_where_the_row_sums_are_not():
+    """``error_matrix_radius(k1, k2, k3, u)`` (the Kalman-like observer's and the EKF's bound on
+    ``A(u) - K C``) is never below the spectral radius, over gains from 1e-2 to 1e4, and never above
+    the row-sum bound it replaces; where the gain on ``y~`` is large (a filter reading ``y~`` off the
+    first turn after a straight segment) it is the eigenvalue's size, not the gain's."""
+    from loiter.observers.kalman_like import error_matrix_radius
+
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(5000):
+        k1, k2, k3 = rng.standard_normal(3) * 10.0 ** rng.uniform(-2, 4, 3)
+        u = rng.uniform(-2, 2)
+        M = np.array([[-k1, 2.0, 0.0], [-k2, 0.0, u], [-k3, -u, 0.0]])
+        rho = np.abs(np.linalg.eigvals(M)).max()
+        b = error_matrix_radius(k1, k2, k3, u)
+        assert rho <= b * (1 + 1e-9), (k1, k2, k3, u, rho, b)
+        assert b <= max(abs(k1) + 2, max(abs(k2), abs(k3)) + abs(u)) * (1 + 1e-12)
+        worst = max(worst, b / rho)
+    assert worst < 3.5  # measured 3.04: the Cauchy radius of the characteristic polynomial
+    M = np.array([[-1.0, 2.0, 0.0], [-1.0, 0.0, 1.0], [-7500.0, -1.0, 0.0]])
+    assert error_matrix_radius(1.0, 1.0, 7500.0, 1.0) == pytest.approx(np.abs(np.linalg.eigvals(M)).max(), rel=0.01)
+
+
 @jit(hot=False)
 def _law(kind, p, z1, z2, z3, xt, yt, va, vl):
     u = law_control(kind, p, z1, z2, z3, xt, yt, va, vl, 0.0)
@@ -123,15 +146,17 @@ def test_other_laws_loop_rate_is_the_derivative_along_the_rotation(law):
     for _ in range(100):
         xt, yt = rng.uniform(-5, 5, 2)
         z1, z2, z3 = xt * xt + yt * yt, xt, yt
-        va, vl = 1.0, 0.0
+        wa, wl = rng.uniform(-0.3, 0.3, 2)  # wind minus the target's velocity, in the body frame
+        va, vl = 1.0 + wa, wl
         u, lam = _law(kind, p, z1, z2, z3, xt, yt, va, vl)
         d = 1e-5
 
         def rot(a):
             full = law["law"] in ("l1", "vector_field", "gvf")
-            if full:
+            if full:  # the position and the world-fixed part of the velocity turn; the airspeed (1, 0) does not
                 c, s = math.cos(a), math.sin(a)
-                return _law(kind, p, z1, z2, z3, c * xt + s * yt, -s * xt + c * yt, c * va + s * vl, -s * va + c * vl)[0]
+                return _law(kind, p, z1, z2, z3, c * xt + s * yt, -s * xt + c * yt, 1.0 + c * wa + s * wl,
+                            -s * wa + c * wl)[0]
             c, s = math.cos(a), math.sin(a)
             return _law(kind, p, z1, c * z2 + s * z3, -s * z2 + c * z3, xt, yt, va, vl)[0]
 

@@ -18,6 +18,7 @@ from pydantic import Field
 
 from .._jit import jit
 from . import smooth
+from ._util import ROTATION_STEP, rotation_slope
 from .base import LawBase
 from .custom import CUSTOM, CustomLaw, custom_law
 from .smooth import SmoothLaw
@@ -69,10 +70,6 @@ def control(kind, p, z1, z2, z3, xt, yt, va, vl, t):
     return 0.0
 
 
-#: the rotation (radians) by which :func:`loop_rate` differentiates a law numerically
-ROTATION_STEP = 1e-6
-
-
 @jit
 def loop_rate(kind, p, z1, z2, z3, xt, yt, va, vl, t, u, through_estimate):
     """The stiffness a law adds to the loop at this state: ``|gᵀb|``, the eigenvalue of its rank-one
@@ -81,24 +78,33 @@ def loop_rate(kind, p, z1, z2, z3, xt, yt, va, vl, t, u, through_estimate):
 
     Every input a law reads turns with the body frame: the estimate's ``(ẑ2, ẑ3)' ∋ u (ẑ3, -ẑ2)``
     (paper eq. 8; the truth obeys the same, eq. 5) and the relative state's
-    ``(x~, y~, v_a, v_l)' ∋ u (y~, -x~, v_l, -v_a)``; so ``gᵀb`` is the derivative of the command
-    along that rotation. It is analytic for the law of [3] (``k'(ẑ2) |ẑ3|``, no extra exponential)
-    and a one-sided difference over a rotation of :data:`ROTATION_STEP` for the other Lipschitz
-    laws (one more evaluation of the law per step, in their kernels only) — custom laws included.
-    Discontinuous laws (sliding mode with ``eps = 0``, the time-optimal synthesis) have no
-    eigenvalue there (their switching is chattering, not an instability): 0.
-    ``through_estimate``: 0 when the observer does not feed ``u`` back into the estimate (the
-    differentiator), which removes the loop for the laws of the estimate.
+    ``(x~, y~, v_a - 1, v_l)' ∋ u (y~, -x~, v_l, -(v_a - 1))``; so ``gᵀb`` is the derivative of the
+    command along that rotation. Each law states it next to its ``control`` (``loop_rate`` in its
+    module): analytic where it is a formula, else the two one-sided differences over a rotation of
+    :data:`ROTATION_STEP` of which the smaller is kept (:func:`._util.rotation_slope`: a switch of the
+    command is a jump, not an eigenvalue, and reads 0, not ``|jump|/1e-6``). A custom law gets the
+    same two differences here. ``through_estimate``: 0 when the observer does not feed ``u`` back
+    into the estimate (the differentiator), which removes the loop for the laws of the estimate.
     """
-    d = ROTATION_STEP
     if kind == smooth.SMOOTH:
         return smooth.loop_rate(p, z2, z3, u) * through_estimate
+    if kind == fast.FAST:
+        return fast.loop_rate(p, z2, z3, u) * through_estimate
     if kind == time_optimal.TIME_OPTIMAL:
-        return 0.0
-    if kind == sliding_mode.SLIDING_MODE and not p[6] > 0.0:
-        return 0.0
-    if kind == l1.L1 or kind == vector_field.VECTOR_FIELD or kind == gvf.GVF:
-        ur = control(kind, p, z1, z2, z3, xt + d * yt, yt - d * xt, va + d * vl, vl - d * va, t)
-        return abs(ur - u) / d
-    ur = control(kind, p, z1, z2 + d * z3, z3 - d * z2, xt, yt, va, vl, t)
-    return abs(ur - u) / d * through_estimate
+        return time_optimal.loop_rate(p, z2, z3, u) * through_estimate
+    if kind == sliding_mode.SLIDING_MODE:
+        return sliding_mode.loop_rate(p, z1, z2, z3, u) * through_estimate
+    if kind == tangent.TANGENT:
+        return tangent.loop_rate(p, z1, z2, z3, u) * through_estimate
+    if kind == pd_like.PD_LIKE:
+        return pd_like.loop_rate(p, z1, z2, z3, u) * through_estimate
+    if kind == l1.L1:
+        return l1.loop_rate(p, xt, yt, va, vl, u)
+    if kind == vector_field.VECTOR_FIELD:
+        return vector_field.loop_rate(p, xt, yt, va, vl, u)
+    if kind == gvf.GVF:
+        return gvf.loop_rate(p, xt, yt, va, vl, u)
+    d = ROTATION_STEP  # a custom law (its dispatch is rebound with the user's function)
+    um = control(kind, p, z1, z2 - d * z3, z3 + d * z2, xt, yt, va, vl, t)
+    up = control(kind, p, z1, z2 + d * z3, z3 - d * z2, xt, yt, va, vl, t)
+    return rotation_slope(um, u, up) * through_estimate

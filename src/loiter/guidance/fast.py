@@ -107,6 +107,7 @@ from pydantic import Field, model_validator
 
 from .._jit import jit
 from ..units import Normalisation
+from ._util import ROTATION_STEP, rotation_slope
 from .base import LawBase
 
 FAST = 41
@@ -212,3 +213,13 @@ def sector_matrix(law: FastLaw) -> np.ndarray:
     """The matrix ``A`` of the capture sector ``S2`` (``ζ' = A ζ``), eigenvalues ``-λs, -λf``."""
     k1, k2, _ = law.gains()
     return np.array([[-k1, 1.0 - k2], [-1.0, 0.0]])
+
+
+@jit
+def loop_rate(p, z2, z3, u):
+    """The stiffness the law adds through the estimate: its slope along the rotation of
+    ``(ẑ2, ẑ3)`` that the command drives (``ẑ2' ∋ u ẑ3``, ``ẑ3' ∋ -u ẑ2``), by
+    :func:`~loiter.guidance._util.rotation_slope` (the law is continuous and piecewise smooth;
+    ``u``: the command here)."""
+    d = ROTATION_STEP
+    return rotation_slope(control(p, z2 - d * z3, z3 + d * z2), u, control(p, z2 + d * z3, z3 - d * z2))

@@ -26,7 +26,7 @@ from pydantic import Field, model_validator
 
 from .._jit import jit
 from ..units import Normalisation
-from ._util import range_and_rate, sat
+from ._util import range_and_rate, range_rate_slope, sat
 from .base import LawBase
 
 PD_LIKE = 12
@@ -74,3 +74,13 @@ def control(p, z1, z2):
     ``p = [σ, 1, umax, ·, k_d, k_p, c, ...]``."""
     rho, drho = range_and_rate(z1, z2)
     return p[0] * sat(p[1] + p[4] * drho + sat(p[5] * (rho - 1.0), p[6]), p[2])
+
+
+@jit
+def loop_rate(p, z1, z2, z3, u):
+    """The stiffness the law adds through the estimate (module :mod:`loiter.guidance`,
+    ``loop_rate``): ``k_d |ẑ3| / ρ`` where the command is not saturated, else 0 (``u``: the
+    command here, unused)."""
+    rho, drho = range_and_rate(z1, z2)
+    inner = p[1] + p[4] * drho + sat(p[5] * (rho - 1.0), p[6])
+    return p[4] * range_rate_slope(z1, z3) if abs(inner) < p[2] else 0.0

@@ -55,7 +55,7 @@ from pydantic import Field, model_validator
 
 from .._jit import jit
 from ..units import Normalisation
-from ._util import range_and_rate, sat, sgn
+from ._util import range_and_rate, range_rate_slope, sat, sgn
 from .base import LawBase
 
 SLIDING_MODE = 10
@@ -123,3 +123,15 @@ def control(p, z1, z2):
     if eps > 0.0:
         return p[0] * p[2] * sat(s / eps, 1.0)
     return p[0] * p[2] * sgn(s)
+
+
+@jit
+def loop_rate(p, z1, z2, z3, u):
+    """The stiffness the law adds through the estimate: inside the boundary layer
+    (``ε > 0``, ``|S| < ε``) its slope ``umax/ε · |∂S/∂θ| = umax/ε · |ẑ3|/ρ``; 0 elsewhere — in
+    particular for the bang-bang law (``ε = 0``), whose switch is a jump of the command, not an
+    eigenvalue (the step sets the size of its chattering, not its stability)."""
+    eps = p[6]
+    if not eps > 0.0 or not abs(surface(p, z1, z2)) < eps:
+        return 0.0
+    return p[2] / eps * range_rate_slope(z1, z3)

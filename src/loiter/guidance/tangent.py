@@ -32,7 +32,7 @@ from pydantic import Field
 
 from .._jit import jit
 from ..units import Normalisation
-from ._util import range_and_rate, sat
+from ._util import range_and_rate, range_rate_slope, sat
 from .base import LawBase
 
 TANGENT = 11
@@ -73,3 +73,15 @@ def control(p, z1, z2):
     if rho <= rs:
         return 0.0
     return p[0] * sat(p[4] * (drho + math.sqrt(rho * rho - rs * rs) / rho), p[2])
+
+
+@jit
+def loop_rate(p, z1, z2, z3, u):
+    """The stiffness the law adds through the estimate: ``k |ẑ3| / ρ`` outside ``r_s`` where the
+    command is not saturated, else 0. (The jump of the command at ``ρ = r_s`` is in the range, which
+    the body frame's rotation does not move: no eigenvalue.)"""
+    rho, drho = range_and_rate(z1, z2)
+    rs = p[5]
+    if rho <= rs or abs(p[4] * (drho + math.sqrt(rho * rho - rs * rs) / rho)) >= p[2]:
+        return 0.0
+    return p[4] * range_rate_slope(z1, z3)

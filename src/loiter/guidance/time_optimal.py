@@ -40,6 +40,7 @@ from pydantic import Field
 from .._jit import jit
 from ..synthesis import u_star_scalar
 from ..units import Normalisation
+from ._util import ROTATION_STEP, rotation_slope
 from .base import LawBase
 
 TIME_OPTIMAL = 40
@@ -74,3 +75,18 @@ def control(p, z2, z3):
     """``u = σ u*(ẑ2, σ ẑ3)`` with ``p = [σ, u_loiter, ·, ·, δ, ...]`` (the synthesis at the loiter rate)."""
     s = p[0]
     return s * u_star_scalar(z2, s * z3, p[1], p[4])
+
+
+@jit
+def loop_rate(p, z2, z3, u):
+    """The stiffness the law adds through the estimate. The exact law (``δ = 0``) is piecewise
+    constant: its derivative is 0 wherever it is defined, and its switches are jumps (chattering
+    whose size the step sets), not eigenvalues — 0. With ``δ > 0`` the boundary layers are linear
+    ramps of width ``δ`` (across the singular arc ``u = -clip(y~/δ)``, slope ``|x~|/δ`` along the
+    rotation; across ``Γ``, ``2 |x~| / (δ |(x~, y~ ∓ 1)|)``): their slope along the rotation of
+    ``(ẑ2, ẑ3)`` that the command drives, by :func:`~loiter.guidance._util.rotation_slope`, which reads
+    the ramp inside a layer and 0 on the constant pieces and across the jumps between them."""
+    if not p[4] > 0.0:
+        return 0.0
+    d = ROTATION_STEP
+    return rotation_slope(control(p, z2 - d * z3, z3 + d * z2), u, control(p, z2 + d * z3, z3 - d * z2))

@@ -77,6 +77,7 @@ from .._config import Area, Frozen, Time
 from .._jit import jit
 from ..units import Normalisation
 from .base import N_PARAMS
+from .kalman_like import error_matrix_radius
 
 EKF = 31
 
@@ -247,9 +248,8 @@ def rates(p, e, s, u, t):
 def local_stiffness(p, e, u, t):
     """A bound on ``|λ|`` of the filter's Jacobian at its state ``e``: block triangular (``P'`` does
     not depend on ``ẑ``); the error matrix ``A(u) - K C`` with the current gain ``K = P Cᵀ R⁻¹`` has
-    ``|λ| ≤ max(|k1| + 2, |k2| + |u|, |k3| + |u|)`` (largest absolute row sum), and the linearised
-    Riccati equation ``δP' = (A - KC) δP + δP (A - KC)ᵀ`` has the pairwise sums of its eigenvalues,
-    so twice that bound covers both."""
+    spectral radius at most :func:`~loiter.observers.kalman_like.error_matrix_radius`, and the
+    linearised Riccati equation ``δP' = (A - KC) δP + δP (A - KC)ᵀ`` has the pairwise sums of its
+    eigenvalues, so twice that bound covers both."""
     k1, k2, k3 = gain(p, e)
-    au = abs(u)
-    return 2.0 * max(abs(k1) + 2.0, max(abs(k2), abs(k3)) + au)
+    return 2.0 * error_matrix_radius(k1, k2, k3, u)

@@ -167,12 +167,40 @@ def rates(p, e, s, u, t):
 
 
 @jit
+def error_matrix_radius(k1, k2, k3, u):
+    """An upper bound on the spectral radius of the error matrix ``M = A(u) - K C`` with the gain
+    ``K = (k1, k2, k3)`` (``C = (1, 0, 0)``): the smaller of two.
+
+    * Gershgorin, the largest absolute row sum ``max(|k1| + 2, |k2| + |u|, |k3| + |u|)``: tight when
+      ``k1`` dominates, but ``|k3|`` itself when the gain on ``y~`` is large, where the eigenvalues
+      are only of order ``(2 |u k3|)^{1/3}`` (a filter that has learnt ``ρ²`` and ``x~`` and not ``y~``
+      reading ``y~`` off the first turn: gains of 1e3–1e4 with eigenvalues of 20–50);
+    * Cauchy: every root of ``det(λ - M) = λ³ + a2 λ² + a1 λ + a0`` (``a2 = k1``,
+      ``a1 = u² + 2 k2``, ``a0 = k1 u² + 2 u k3``) has ``|λ| ≤ r``, the positive root of
+      ``x³ - |a2| x² - |a1| x - |a0|``. ``r < 2 max(|a2|, |a1|^½, |a0|^⅓)`` (the polynomial is
+      positive there); Newton's method from that point stays above ``r`` (the polynomial is
+      increasing and convex beyond ``r``), so every iterate is a bound; four give ``r`` to about 1e-4.
+    """
+    au = abs(u)
+    gersh = max(abs(k1) + 2.0, max(abs(k2), abs(k3)) + au)
+    a2 = abs(k1)
+    a1 = abs(u * u + 2.0 * k2)
+    a0 = abs(k1 * u * u + 2.0 * u * k3)
+    x = max(2.0 * max(max(a2, math.sqrt(a1)), a0 ** (1.0 / 3.0)), 1e-6)
+    for _ in range(4):
+        f = ((x - a2) * x - a1) * x - a0
+        df = (3.0 * x - 2.0 * a2) * x - a1
+        x -= f / df
+    return min(gersh, x)
+
+
+@jit
 def local_stiffness(p, e, u, t):
     """A bound on ``|λ|`` of the observer's Jacobian at its state ``e``: the Jacobian is block
     triangular (``S'`` does not depend on ``ẑ``), so its eigenvalues are those of the error matrix
-    ``A(u) - K Cᵀ`` with the current gain ``K = S⁻¹Cᵀ`` — bounded by its largest absolute row sum
-    ``max(|k1| + 2, |k2| + |u|, |k3| + |u|)`` — and those of the linear equation for ``S``,
-    ``-θ``, ``-θ ± i u``, ``-θ ± 2 i u`` (modulus at most ``θ + 2 |u|``)."""
+    ``A(u) - K C`` with the current gain ``K = S⁻¹Cᵀ`` — bounded by :func:`error_matrix_radius` — and
+    those of the linear equation for ``S``, ``-θ``, ``-θ ± i u``, ``-θ ± 2 i u`` (modulus at most
+    ``θ + 2 |u|``)."""
     k1, k2, k3 = gain(e)
     au = abs(u)
-    return max(max(abs(k1) + 2.0, max(abs(k2), abs(k3)) + au), p[0] + 2.0 * au)
+    return max(error_matrix_radius(k1, k2, k3, u), p[0] + 2.0 * au)
