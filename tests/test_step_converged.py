@@ -198,9 +198,10 @@ _STEP_CONVERGED_LAWS = [(lab, law) for lab, law in laws_mod.LAWS if law["law"] !
 _TIME_OPTIMAL = [(lab, law) for lab, law in laws_mod.LAWS if law["law"] == "time_optimal"]
 
 
-def _laws_agree(cells, n_starts, horizon, half_step):
+def _laws_agree(cells, n_starts, horizon, half_step, settle=True):
     """The `loiter laws` cells (its scenarios, starts and convergence test), every run against half
-    the step it used."""
+    the step it used: the same status, none ``step_unstable``, and (``settle``) the settle time
+    within one recording sample."""
     x, y = laws_mod.starts(n_starts)
     j_dt = engine.MET_FIELDS.index("dt_used")
     for law in cells:
@@ -214,7 +215,12 @@ def _laws_agree(cells, n_starts, horizon, half_step):
                     return (met, status), met[:, j_dt]
 
                 for (ma, sa), (mb, sb), idx in _against_half_of_used(run, dt, half_step):
-                    _agree_runs(sa[idx], sb[idx], ma[idx, 0], mb[idx, 0], sc.run.stride * dt, f"{law} {obs} {sensor}")
+                    label = f"{law} {obs} {sensor}"
+                    if settle:
+                        _agree_runs(sa[idx], sb[idx], ma[idx, 0], mb[idx, 0], sc.run.stride * dt, label)
+                    else:
+                        np.testing.assert_array_equal(sa[idx], sb[idx], err_msg=label)
+                        assert not np.any(sa[idx] == engine.STEP_UNSTABLE), label
 
 
 def test_laws_defaults_are_step_converged_with_few_starts(half_step):
@@ -222,9 +228,23 @@ def test_laws_defaults_are_step_converged_with_few_starts(half_step):
     _laws_agree([law for _, law in _STEP_CONVERGED_LAWS], 6, laws_mod.QUICK["horizon"], half_step)
 
 
-@pytest.mark.xfail(strict=True, reason="the time-optimal synthesis is discontinuous (δ = 0) or has boundary layers "
-                                       "of slope |x~|/δ far stiffer than RK4 at run.dt: no step check covers it yet")
-def test_laws_time_optimal_rows_are_step_converged(half_step):
+def test_laws_time_optimal_rows_status_is_step_converged(half_step):
+    """The time-optimal rows (δ = 0, 0.003, 0.01) from 3 of the table's starts: at dt and at half the
+    step each run used, the same status and no run ``step_unstable``. The exact law states no
+    stiffness for its switches (a jump is not an eigenvalue) and so is never re-run for them; the
+    boundary layers state their slope (|x~|/δ across the singular arc) and are re-run until RK4
+    resolves it (measured: the δ = 0.003 rows down to dt/16, δ = 0.01 to dt/2–dt/8)."""
+    _laws_agree([law for _, law in _TIME_OPTIMAL], 3, laws_mod.QUICK["horizon"], half_step, settle=False)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured: the time-optimal loop arrives on the circle along Γ with a miss "
+                                       "the size of the 1 % band: after first entering it the drone leaves it again by "
+                                       "up to 0.022 R at dt/4 (δ = 0 and 0.01) and 0.026 R (δ = 0) or 0.0096 R "
+                                       "(δ = 0.01) at dt/8, so whether it stays — the settle time, up to a revolution "
+                                       "later — turns on differences far below the step's error elsewhere; the "
+                                       "fixed-step engine does not locate the switches (no event location)")
+def test_laws_time_optimal_rows_settle_times_are_step_converged(half_step):
     _laws_agree([law for _, law in _TIME_OPTIMAL], 6, laws_mod.QUICK["horizon"], half_step)
 
 
@@ -316,25 +336,29 @@ def _growth(en):
     return ((en[:, 1:] - np.minimum.accumulate(en, axis=1)[:, :-1]).max(axis=1) / en[:, 0]).max()
 
 
-@pytest.mark.parametrize("name", ["default", "paper-fig3-alpha0.1"])
+@pytest.mark.parametrize("name", ["default", "far-start"])
 def test_the_papers_observer_error_grows_by_rk4s_truncation_error_only(name, half_step):
     """The recorded e = ẑ - z(x) is the difference of two RK4 solutions (the observer's state and
     the world-frame state the truth is computed from), each within O(dt⁴) of the exact flow, along
     which |e| never grows (paper eq. 8: d|e|²/dt = -2α e1²). So the discrete |e| can rise above its
     running minimum by at most twice the global error of e, O(dt⁴), and not by more: the largest rise
-    falls 16-fold per halving of the step (dt, dt/2, dt/4; measured: ratios 15.4–17.6, the rise
-    2.4e-7 |e(0)| at the HALE step, α = 30), so it is RK4's truncation error, not an instability and
-    not round-off. (docs/batch-engine.md: the bound.)"""
-    sc = HALE if name == "default" else load_scenario(scenarios_dir() / f"{name}.toml")
-    T = sc.normalisation().time
+    falls 16-fold per halving of the step, so it is RK4's truncation error, not an instability and
+    not round-off. Measured over 300 R/v at α = 30, every step recorded, relative to |e(0)|: the
+    default start 2.6e-9, 1.5e-10, 3.1e-12 at dt, dt/2, dt/4 (ratios 17.1, 50); from (-9, -7) R,
+    heading 150°, 2.3e-9, 1.3e-10, 2.5e-12 (17.7, 52). (docs/batch-engine.md: the bound.)"""
+    R, T = HALE.normalisation().length, HALE.normalisation().time
+    sc = HALE if name == "default" else HALE.replace(**{"initial.position": [-9 * R, -7 * R], "initial.heading": 150.0})
     sc = sc.replace(**{"run.stride": 1, "run.horizon": 300 * T})
-    rise = []
-    for k in range(3):
+    rise, used = [], []
+    for k in range(4):  # the step each run came out with at dt, dt/2, ... (a flagged run is re-run)
         with half_step(k):
             ds = loiter.simulate(sc)
-        assert np.all(ds["dt_used"].values == sc.run.dt / sc.normalisation().time / 2**k), name  # no re-run
+        if used and ds["dt_used"].values.max() == used[-1]:
+            continue  # the run at dt was re-run at dt/2: the same run
+        used.append(ds["dt_used"].values.max())
         rise.append(_growth(np.linalg.norm(ds["zhat"].values - ds["z"].values, axis=-1)))
-    assert rise[0] > 1e-12, rise  # a rise well above round-off to measure
-    assert rise[0] < 1e-5, rise
-    for a, b in zip(rise, rise[1:]):
-        assert 16 / 1.5 < a / b < 16 * 1.5, rise
+    rise, used = rise[:3], np.array(used[:3])
+    np.testing.assert_allclose(used[1:], used[:-1] / 2, rtol=1e-12)
+    assert 1e-12 < rise[0] < 1e-5, rise  # well above round-off, and small
+    assert 16 / 1.5 < rise[0] / rise[1] < 16 * 1.5, rise  # the leading term is dt⁴ ...
+    assert rise[2] < rise[1] / 16 * 1.5, rise  # ... and it keeps falling at least as fast

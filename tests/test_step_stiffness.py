@@ -165,6 +165,48 @@ def test_other_laws_loop_rate_is_the_derivative_along_the_rotation(law):
     assert agree >= 90
 
 
+@pytest.mark.parametrize("law", [{"law": "time_optimal", "delta": 0.0}, {"law": "time_optimal", "delta": 0.01},
+                                 {"law": "sliding_mode"}, {"law": "tangent"}, {"law": "vector_field"}])
+def test_a_jump_of_the_command_is_not_read_as_stiffness(law):
+    """Across a switch of the command (the exact time-optimal synthesis' singular arc, the bang-bang sliding
+    surface, the tangent law's jump at r_s, the vector field's wrapped heading error) a difference
+    quotient reads |jump| / 1e-6 ~ 1e6; the laws' stated stiffness stays at the slope of the piece the
+    state is on: 0 for the piecewise-constant laws, ≤ |x~|/δ and 2|x~|/(δ |(x~, y~ ∓ 1)|) for the
+    time-optimal boundary layers, and equal to |x~|/δ inside the layer across the singular arc."""
+    sc = HALE.replace(guidance=law, **{"guidance.radius": 300.0} if law["law"] != "time_optimal" else {})
+    norm = sc.normalisation()
+    kind, p = sc.guidance.pack(norm, sc.vehicle.max_turn_rate / norm.rate)
+    rng = np.random.default_rng(5)
+    pts = np.concatenate([rng.uniform([-10, -3], [3, 3], (4000, 2)),  # and points on the curves themselves
+                          np.stack([rng.uniform(-10, -2, 400), rng.uniform(-0.02, 0.02, 400)], 1),
+                          np.stack([rng.uniform(-10, -2, 400), rng.uniform(-1e-7, 1e-7, 400)], 1)])
+    jumps, lam_max, layer = 0, 0.0, 0
+    for xt, yt in pts:
+        z1 = xt * xt + yt * yt
+        u, lam = _law(kind, p, z1, xt, yt, xt, yt, 1.0 + 0.1 * yt, 0.1 * xt)
+        lam_max = max(lam_max, lam)
+        if law["law"] == "time_optimal" and law["delta"] > 0:
+            d = law["delta"]
+            h = min(math.hypot(xt, yt - 1.0), math.hypot(xt, yt + 1.0))
+            assert lam <= max(abs(xt) / d, 2 * abs(xt) / (d * h)) * (1 + 1e-3) + 1e-6, (xt, yt, lam)
+            if xt < -math.sqrt(3) - 1e-3 and abs(yt) < 0.99 * d:
+                assert lam == pytest.approx(abs(xt) / d, rel=1e-4)
+                layer += 1
+        # a switch within 1e-6 of the state on one side: the one-sided quotient there is ~|jump|/1e-6
+        e = 1e-6
+        c, s_ = math.cos(e), math.sin(e)
+        up = _law(kind, p, z1, c * xt + s_ * yt, -s_ * xt + c * yt, xt, yt, 1.0, 0.0)[0]
+        um = _law(kind, p, z1, c * xt - s_ * yt, s_ * xt + c * yt, xt, yt, 1.0, 0.0)[0]
+        jumps += max(abs(up - u), abs(u - um)) > 1e-3
+    if law["law"] == "time_optimal" and law["delta"] == 0.0 or law == {"law": "sliding_mode"}:
+        assert lam_max == 0.0
+    if law == {"law": "time_optimal", "delta": 0.0}:
+        assert jumps > 100  # the points within 1e-7 of the singular arc were next to its switch
+    if law["law"] == "time_optimal" and law["delta"] > 0:
+        assert layer > 50
+    assert lam_max < 1e4, lam_max  # never |jump| / 1e-6
+
+
 # --- the α = 0.1 case of the issue -----------------------------------------------------------------
 
 def _issue_case(**run):
