@@ -287,9 +287,11 @@ def test_montecarlo_spec_in_sweeps_is_step_converged(half_step):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="measured: the statuses agree at dt and dt/2, but one run (target-0.3, "
-                                        "time-optimal law, EKF) is still step_unstable at dt/16, and many compare "
-                                        "cells need re-runs; the compare numbers in docs/compare.md are not re-measured")
+@pytest.mark.xfail(strict=True, reason="measured: one run (target-0.3, exact time-optimal law, EKF) is still "
+                                       "step_unstable at dt/16: the range-only prior puts the estimate on the law's "
+                                       "switching curve, the command flips every step, the covariance loses positive "
+                                       "definiteness and the Riccati equation blows up in finite time (non-finite at "
+                                       "0.51 ... 1.61 R/v from dt to dt/32) — not a stiffness a smaller step resolves")
 def test_compare_quick_is_step_converged(half_step):
     """`loiter compare --quick` (2 starts per cell of suites/compare.toml): status and settle time."""
     from loiter.analysis.compare import run_compare
