@@ -312,3 +312,15 @@ def test_steady_wind_is_a_moving_target(quick):
         moving = _cell(quick, "target-0.2", law, ob)
         np.testing.assert_allclose(wind.steady_mean_error.values, moving.steady_mean_error.values,
                                    rtol=1e-3, atol=1e-3, err_msg=f"{law}/{ob}")
+
+
+@pytest.mark.slow
+def test_the_documented_table_is_the_full_runs_output():
+    """docs/compare.md's measured table is the output of the full `loiter compare` (the shipped
+    suite, 32 starts per cell), unedited: every cell's numbers, at the step each run used."""
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "compare.md").read_text()
+    table = compare.format_markdown(compare.run_compare())
+    start = doc.index("Suite `compare`, full mode")
+    assert doc[start:].strip() == table[table.index("Suite `compare`, full mode"):].strip()
