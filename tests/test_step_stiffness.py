@@ -85,6 +85,29 @@ def test_each_observers_local_stiffness_bounds_its_jacobian(cfg):
     assert worst > 0.2  # a bound, but not a vacuous one
 
 
+def test_the_error_matrix_bound_holds_and_is_tight_where_the_row_sums_are_not():
+    """``error_matrix_radius(k1, k2, k3, u)`` (the Kalman-like observer's and the EKF's bound on
+    ``A(u) - K C``) is never below the spectral radius, over gains from 1e-2 to 1e4, and never above
+    the row-sum bound it replaces; where the gain on ``y~`` is large (a filter reading ``y~`` off the
+    first turn after a straight segment) it is the eigenvalue's size, not the gain's."""
+    from loiter.observers.kalman_like import error_matrix_radius
+
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(5000):
+        k1, k2, k3 = rng.standard_normal(3) * 10.0 ** rng.uniform(-2, 4, 3)
+        u = rng.uniform(-2, 2)
+        M = np.array([[-k1, 2.0, 0.0], [-k2, 0.0, u], [-k3, -u, 0.0]])
+        rho = np.abs(np.linalg.eigvals(M)).max()
+        b = error_matrix_radius(k1, k2, k3, u)
+        assert rho <= b * (1 + 1e-9), (k1, k2, k3, u, rho, b)
+        assert b <= max(abs(k1) + 2, max(abs(k2), abs(k3)) + abs(u)) * (1 + 1e-12)
+        worst = max(worst, b / rho)
+    assert worst < 3.5  # measured 3.04: the Cauchy radius of the characteristic polynomial
+    M = np.array([[-1.0, 2.0, 0.0], [-1.0, 0.0, 1.0], [-7500.0, -1.0, 0.0]])
+    assert error_matrix_radius(1.0, 1.0, 7500.0, 1.0) == pytest.approx(np.abs(np.linalg.eigvals(M)).max(), rel=0.01)
+
+
 @jit(hot=False)
 def _law(kind, p, z1, z2, z3, xt, yt, va, vl):
     u = law_control(kind, p, z1, z2, z3, xt, yt, va, vl, 0.0)
@@ -123,21 +146,65 @@ def test_other_laws_loop_rate_is_the_derivative_along_the_rotation(law):
     for _ in range(100):
         xt, yt = rng.uniform(-5, 5, 2)
         z1, z2, z3 = xt * xt + yt * yt, xt, yt
-        va, vl = 1.0, 0.0
+        wa, wl = rng.uniform(-0.3, 0.3, 2)  # wind minus the target's velocity, in the body frame
+        va, vl = 1.0 + wa, wl
         u, lam = _law(kind, p, z1, z2, z3, xt, yt, va, vl)
         d = 1e-5
 
         def rot(a):
             full = law["law"] in ("l1", "vector_field", "gvf")
-            if full:
+            if full:  # the position and the world-fixed part of the velocity turn; the airspeed (1, 0) does not
                 c, s = math.cos(a), math.sin(a)
-                return _law(kind, p, z1, z2, z3, c * xt + s * yt, -s * xt + c * yt, c * va + s * vl, -s * va + c * vl)[0]
+                return _law(kind, p, z1, z2, z3, c * xt + s * yt, -s * xt + c * yt, 1.0 + c * wa + s * wl,
+                            -s * wa + c * wl)[0]
             c, s = math.cos(a), math.sin(a)
             return _law(kind, p, z1, c * z2 + s * z3, -s * z2 + c * z3, xt, yt, va, vl)[0]
 
         ref = abs(rot(d) - rot(-d)) / (2 * d)
         agree += lam == pytest.approx(ref, rel=1e-3, abs=1e-4)
     assert agree >= 90
+
+
+@pytest.mark.parametrize("law", [{"law": "time_optimal", "delta": 0.0}, {"law": "time_optimal", "delta": 0.01},
+                                 {"law": "sliding_mode"}, {"law": "tangent"}, {"law": "vector_field"}])
+def test_a_jump_of_the_command_is_not_read_as_stiffness(law):
+    """Across a switch of the command (the exact time-optimal synthesis' singular arc, the bang-bang sliding
+    surface, the tangent law's jump at r_s, the vector field's wrapped heading error) a difference
+    quotient reads |jump| / 1e-6 ~ 1e6; the laws' stated stiffness stays at the slope of the piece the
+    state is on: 0 for the piecewise-constant laws, ≤ |x~|/δ and 2|x~|/(δ |(x~, y~ ∓ 1)|) for the
+    time-optimal boundary layers, and equal to |x~|/δ inside the layer across the singular arc."""
+    sc = HALE.replace(guidance=law, **{"guidance.radius": 300.0} if law["law"] != "time_optimal" else {})
+    norm = sc.normalisation()
+    kind, p = sc.guidance.pack(norm, sc.vehicle.max_turn_rate / norm.rate)
+    rng = np.random.default_rng(5)
+    pts = np.concatenate([rng.uniform([-10, -3], [3, 3], (4000, 2)),  # and points on the curves themselves
+                          np.stack([rng.uniform(-10, -2, 400), rng.uniform(-0.02, 0.02, 400)], 1),
+                          np.stack([rng.uniform(-10, -2, 400), rng.uniform(-1e-7, 1e-7, 400)], 1)])
+    jumps, lam_max, layer = 0, 0.0, 0
+    for xt, yt in pts:
+        z1 = xt * xt + yt * yt
+        u, lam = _law(kind, p, z1, xt, yt, xt, yt, 1.0 + 0.1 * yt, 0.1 * xt)
+        lam_max = max(lam_max, lam)
+        if law["law"] == "time_optimal" and law["delta"] > 0:
+            d = law["delta"]
+            h = min(math.hypot(xt, yt - 1.0), math.hypot(xt, yt + 1.0))
+            assert lam <= max(abs(xt) / d, 2 * abs(xt) / (d * h)) * (1 + 1e-3) + 1e-6, (xt, yt, lam)
+            if xt < -math.sqrt(3) - 1e-3 and abs(yt) < 0.99 * d:
+                assert lam == pytest.approx(abs(xt) / d, rel=1e-4)
+                layer += 1
+        # a switch within 1e-6 of the state on one side: the one-sided quotient there is ~|jump|/1e-6
+        e = 1e-6
+        c, s_ = math.cos(e), math.sin(e)
+        up = _law(kind, p, z1, c * xt + s_ * yt, -s_ * xt + c * yt, xt, yt, 1.0, 0.0)[0]
+        um = _law(kind, p, z1, c * xt - s_ * yt, s_ * xt + c * yt, xt, yt, 1.0, 0.0)[0]
+        jumps += max(abs(up - u), abs(u - um)) > 1e-3
+    if law["law"] == "time_optimal" and law["delta"] == 0.0 or law == {"law": "sliding_mode"}:
+        assert lam_max == 0.0
+    if law == {"law": "time_optimal", "delta": 0.0}:
+        assert jumps > 100  # the points within 1e-7 of the singular arc were next to its switch
+    if law["law"] == "time_optimal" and law["delta"] > 0:
+        assert layer > 50
+    assert lam_max < 1e4, lam_max  # never |jump| / 1e-6
 
 
 # --- the α = 0.1 case of the issue -----------------------------------------------------------------
