@@ -58,7 +58,8 @@ def test_a_custom_law_with_a_gradient():
     law = loiter.CustomLaw(lambda z1, z2, z3: 1.0 + 0.5 * z2 + 0.25 * (z1 - 1.0), name="affine")
     sc = Scenario().replace(observer={"kind": "luenberger", "alpha": 3.0})
     # loiter radius = the minimum turn radius: u* = 1 is the turn limit, the law is cut there
-    assert not linearization(sc, guidance=law).smooth
+    cut = linearization(sc, guidance=law)
+    assert not cut.smooth and cut.command == pytest.approx(cut.turn_limit, rel=1e-12)
     # a loiter radius of twice the minimum turn radius leaves the law room (umax = 2 normalised)
     wide = sc.replace(guidance={"law": "smooth", "radius": 2.0 * sc.vehicle.speed / sc.vehicle.max_turn_rate})
     lin = linearization(wide, guidance=law)

@@ -19,7 +19,7 @@ and the observer state that matches the truth: the observer's own ``initial_stat
 ``z = (1, 0, -σ)``. The estimate then stays exact, but the *gain states* of the Kalman-like observer
 and the EKF (their information or covariance matrix, part of the state) are not stationary at
 their initial value: they are relaxed to the stationary gain of the loiter circle (the observer's
-equations integrated with the truth held, then Newton's method on the observer block), and the
+gain equations integrated with the truth and the estimate held, then Newton's method), and the
 Jacobian is taken there, gain states included. ``equilibrium_residual`` is ``max |q'|`` at the
 point found (about 1e-16 for the paper's observer; a law that does not hold the circle shows here).
 
@@ -144,13 +144,14 @@ class _Reduced:
             _, u = self(q)
             umax = float(self.pre.veh[0, 0])
             q[2] = min(max(u, -umax), umax)
-        if self.ne:
-            q = self._relax_observer(q)
+        if self.estimate_states and self.ne > 3:
+            q = self._relax_gains(q)
         return q, float(np.max(np.abs(self(q)[0])))
 
-    def _relax_observer(self, q, tol=1e-13):
-        """The observer block at rest with the truth held: integrate, then Newton (gain states)."""
-        k = slice(self.nv, self.n)
+    def _relax_gains(self, q, tol=1e-13):
+        """The gain states at rest with the truth and the estimate held (so the command is constant and
+        their equations smooth): integrate, then Newton."""
+        k = slice(self.nv + 3, self.n)
 
         def g(e):
             qq = q.copy()
@@ -218,6 +219,10 @@ class Linearization:
         The observer's first three states are the estimate ``ẑ`` (the block split applies).
     lag : bool
         The vehicle's flown turn rate is a state.
+    command, turn_limit : float
+        The law's command at ``q*`` and the vehicle's turn limit (normalised): a command at the
+        limit is cut by the saturation there, a corner of the loop (``smooth`` False) unless the law
+        itself stays below the limit (the law of [3]).
     """
 
     A: np.ndarray
@@ -230,6 +235,8 @@ class Linearization:
     asymmetry: float
     estimate_states: bool
     lag: bool
+    command: float
+    turn_limit: float
 
     @property
     def smooth(self) -> bool:
@@ -295,7 +302,7 @@ def linearization(scenario: Scenario | None = None, *, guidance=None) -> Lineari
         fp, fm = G(q + d)[0], G(q - d)[0]
         asym = max(asym, float(np.max(np.abs((fp - f0) - (f0 - fm)))) / _SMOOTH_STEP)
     return Linearization(A, B, q, G.states, ("wind_along", "wind_left"), residual, err, asym,
-                         G.estimate_states, G.lag)
+                         G.estimate_states, G.lag, G(q)[1], float(G.pre.veh[0, 0]))
 
 
 def _rate(block):
@@ -346,7 +353,9 @@ def linearize(scenario: Scenario | None = None, alphas=None, centre_tol: float =
          "gain_rate": ("alpha", np.array([_rate(b["gain"]) for b in blocks])),
          "centre_dim": ("alpha", np.array([int(np.sum(np.abs(e.real) < centre_tol)) for e in eig])),
          "smooth": ("alpha", np.array([lin.smooth for lin in lins])),
-         "equilibrium_residual": ("alpha", np.array([lin.residual for lin in lins]))},
+         "equilibrium_residual": ("alpha", np.array([lin.residual for lin in lins])),
+         "command": ("alpha", np.array([lin.command for lin in lins])),
+         "turn_limit": ("alpha", np.array([lin.turn_limit for lin in lins]))},
         coords={"alpha": coord_alpha, "mode": np.arange(n), "row": states, "col": states},
         attrs={"guidance": law, "direction": "ccw" if lins[0].x0[1] < 0 else "cw",
                "observer": sc.observer.kind,

@@ -51,7 +51,10 @@ def command(scenario, alphas, out, force):
         click.echo(f"warning: P* is not an equilibrium of this loop (max |q'| = {float(ds.equilibrium_residual.max()):.2g}); "
                    "the linearisation is about a point the loop does not rest at")
     if not bool(ds.smooth.all()):
-        click.echo("warning: the law is not differentiable at P*; these eigenvalues are not meaningful")
+        click.echo("warning: the loop is not differentiable at P*; these eigenvalues are not meaningful")
+        if bool((abs(ds.command) >= ds.turn_limit).any()):
+            click.echo("  the command at P* is the turn limit, where the saturation cuts the law (loiter radius = "
+                       "minimum turn radius); a larger guidance.radius leaves the law room")
     if guard is not None:
         from ..results import write_netcdf
 
