@@ -33,7 +33,7 @@ def test_readme_has_numbers_to_check():
 
 @pytest.mark.slow
 def test_every_readme_number_is_in_the_full_report(tmp_path):
-    subprocess.run([sys.executable, "-m", "loiter", "reproduce", "--out", str(tmp_path), "--no-screenshot"],
+    subprocess.run([sys.executable, "-m", "loiter", "reproduce", "--out", str(tmp_path)],
                    check=True, cwd=ROOT, capture_output=True, timeout=1800)
     text = report_text(tmp_path / "report.html")
     missing = sorted(n for n in readme_numbers() if n not in text)

@@ -2,7 +2,8 @@
 
 The page is a small report rendered by :func:`loiter.report.write_report` from a synthetic manifest
 covering every section (figures are small PNGs and a 3-frame GIF made here). Two independent
-drivers: the DevTools protocol over ``--remote-debugging-pipe`` (:func:`loiter.report.inspect_in_chromium`:
+drivers: the DevTools protocol over ``--remote-debugging-pipe`` (:func:`_chromium.inspect_in_chromium`, a
+test helper:
 JavaScript evaluation, console and network events, screenshot) and plain command-line flags
 (``--dump-dom``, ``--screenshot``, ``--enable-logging=stderr``).
 """
@@ -16,9 +17,11 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from _chromium import CHROMIUM_FLAGS, find_chromium, inspect_in_chromium
 from PIL import Image
 
-from loiter.report import CHROMIUM_FLAGS, find_chromium, inspect_in_chromium, write_report
+from loiter.document import Block, Document, Table
+from loiter.report import write_report
 
 CHROMIUM = find_chromium()
 pytestmark = pytest.mark.skipif(
@@ -26,7 +29,9 @@ pytestmark = pytest.mark.skipif(
     reason="Chromium not found: install Debian's package with `apt-get update && apt-get install -y chromium` "
            "(/usr/bin/chromium), or point LOITER_CHROMIUM at a Chromium binary")
 
-LAWS_MD = "Quick law table.\n\n### fixed\n\n| law | fail |\n|:--|--:|\n| smooth | 0.25 |\n| time_optimal | 0.00 |\n"
+LAWS_DOC = Document((Block("prose", "Quick law table."), Block("heading", "fixed"),
+                     Block("table", table=Table("", ("law", "fail"), (("smooth", "0.25"), ("time_optimal", "0.00")),
+                                                ("left", "right")))))
 
 
 def _png(path: Path, colour, size=(240, 160)) -> str:
@@ -70,10 +75,11 @@ def report(tmp_path_factory):
     _png(out / "basin" / "basin.png", (220, 255, 220))
     _png(out / "disturbance" / "disturbance.png", (255, 220, 220))
     steps = [
-        _step("figure1", ["fig1/synthesis.png"], {"dubins_max_abs_dT": 3e-13, "dubins_points": 20},
+        _step("figure1", ["fig1/synthesis.png"], {"dubins_max_abs_dT": 3e-13, "dubins_points": 20,
+                                                         "dubins_check_time_s": 0.01},
               params={"check_box": [-8.0, 8.0]}),
         _step("hjb", [], {"scheme_order": 1, "observed_order_mean": 1.05, "observed_order_max": 0.6, "finest_n": 8,
-                          "finest_mean_error": 0.05, "coarsest_mean_error": 0.1},
+                          "finest_mean_error": 0.05, "finest_max_error": 0.5, "coarsest_mean_error": 0.1},
               tables={"hjb": {"caption": "hjb", "columns": ["n", "nodes", "sweeps", "t", "mean", "max", "om", "ox"],
                               "rows": [[4, "25x51", 10, 0.01, 0.1, 0.8, None, None],
                                        [8, "49x101", 20, 0.02, 0.05, 0.5, 1.0, 0.68]]}}),
@@ -83,25 +89,28 @@ def report(tmp_path_factory):
                            params={"scenario_name": f"paper-fig{k}", "scenario_file": f"paper-fig{k}.toml",
                                    "scenario_toml": f'name = "paper-fig{k}"\n[observer]\nalpha = {alpha}\n'}))
     steps += [
-        _step("animation", ["fig4/flight.gif"], {"frames": 3}),
+        _step("animation", ["fig4/flight.gif"], {"frames": 3, "width_px": 120, "height_px": 60, "bytes": 300}),
         _step("basin", ["basin/basin.png"],
               {"alphas": [1.0, 30.0], "basin_fraction": [0.5, 1.0], "median_settle_time_norm": [100.0, 80.0],
-               "fraction_at_smallest_alpha": 0.5, "fraction_at_largest_alpha": 1.0, "monotone_in_alpha": True},
+               "fraction_at_smallest_alpha": 0.5, "fraction_at_largest_alpha": 1.0, "monotone_in_alpha": True,
+               "min_fraction": 0.5, "max_fraction": 1.0, "chunks_reused": 0, "n_chunks": 1},
               tables={"basin": {"caption": "basin", "columns": ["alpha", "f", "t"],
                                 "rows": [[1.0, 0.5, 100.0], [30.0, 1.0, 80.0]]}},
               params={"n": 3, "extent": 10.0, "tolerance": 0.15, "horizon_norm": 40.0}),
         _step("linearize", [], {"centre_dim": [2, 2], "min_centre_dim": 2, "error_rate": [0.2, 0.07],
-                                "max_abs_feedback_rate": 0.0},
+                                "max_abs_feedback_rate": 0.0, "feedback_rate": [0.0, 0.0], "guidance": "smooth",
+                                "smooth": True},
               tables={"linearize": {"caption": "lin", "columns": ["a", "e", "f", "c", "ev"],
                                     "rows": [[1.0, 0.2, 0.0, 2, "-0.4+2.1j"], [30.0, 0.07, 0.0, 2, "-29.9+0j"]]}},
               params={"alphas": [1.0, 30.0]}),
         _step("disturbance", ["disturbance/disturbance.png"],
               {"fractions": [0.0, 0.1], "target_mean_error_m": [7.0, 80.0], "wind_mean_error_m": [7.0, 85.0],
-               "loiter_radius_m": 109.25},
+               "loiter_radius_m": 109.25, "target_max_error_m": [11.0, 90.0], "wind_max_error_m": [11.0, 120.0],
+               "airspeed_m_per_s": 22.35},
               tables={"disturbance": {"caption": "d", "columns": ["k", "f", "s", "m", "x"],
                                       "rows": [["target", 0.0, 0.0, 7.0, 11.0], ["wind", 0.1, 2.2, 85.0, 120.0]]}},
               params={"headings_deg": [0.0, 90.0, 180.0, 270.0]}),
-        _step("laws", ["laws/laws.md"], {}, markdown=LAWS_MD),
+        _step("laws", ["laws/laws.md"], {}, document=LAWS_DOC.to_json()),
         {"name": "compare", "title": "compare", "status": "skipped", "reason": "module not available (x)",
          "command": "python -c x", "params": {}, "seeds": {}, "outputs": [], "numbers": {}, "tables": {},
          "wall_time_s": 0.0},

@@ -45,10 +45,12 @@ def _manifest(quick: bool) -> dict:
     steps[0]["params"] = {"n": s.basin_n, "extent": s.basin_extent, "tolerance": 0.15, "horizon_norm": 300.0}
     steps[0]["numbers"] = {"alphas": [0.1, 30.0], "basin_fraction": [0.74, 1.0], "fraction_at_smallest_alpha": 0.74,
                            "fraction_at_largest_alpha": 1.0, "monotone_in_alpha": True,
-                           "median_settle_time_norm": [50.0, 20.0]}
+                           "median_settle_time_norm": [50.0, 20.0], "min_fraction": 0.74, "max_fraction": 1.0,
+                           "chunks_reused": 0, "n_chunks": 1}
     steps[1]["params"] = {"alphas": [0.1, 30.0]}
     steps[1]["numbers"] = {"min_centre_dim": 2, "centre_dim": [2, 2], "error_rate": [0.02, 0.067],
-                           "max_abs_feedback_rate": 0.0}
+                           "max_abs_feedback_rate": 0.0, "feedback_rate": [0.0, 0.0], "guidance": "smooth",
+                           "smooth": True}
     return {"mode": "quick" if quick else "full", "steps": steps, "sizes": sizes_summary(s)}
 
 

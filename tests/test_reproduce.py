@@ -21,9 +21,17 @@ import xarray as xr
 from click.testing import CliRunner
 from PIL import Image
 
+from loiter.document import Block, Document, Table
 from loiter.errors import ConfigError
-from loiter.reproduce import (FLIGHTS, PACKAGES, STEP_NAMES, Settings, find_scenarios_dir, load_manifest,
-                              parse_markdown_tables, reproduce)
+from loiter.reproduce import (
+    FLIGHTS,
+    PACKAGES,
+    STEP_NAMES,
+    Settings,
+    find_scenarios_dir,
+    load_manifest,
+    reproduce,
+)
 
 TINY = dict(synthesis_n=51, dubins_points=20, hjb_ns=(4, 8), basin_n=3, basin_alphas=(1.0, 30.0),
             basin_horizon=40.0, linearize_alphas=(1.0, 30.0), disturbance_points=2, disturbance_max_fraction=0.1,
@@ -38,6 +46,11 @@ LAWS_MD = """Law table, quick mode.
 | smooth | luenberger | 0 | 0.125 |
 | time_optimal | luenberger | 0 | 0.000 |
 """
+LAWS_DOC = Document((
+    Block("prose", "Law table, quick mode."), Block("heading", "fixed target"),
+    Block("table", table=Table("", ("law", "observer", "noise", "fail"),
+                               (("smooth", "luenberger", "0", "0.125"), ("time_optimal", "luenberger", "0", "0.000")),
+                               ("left", "left", "right", "right")))))
 
 
 def _fake_laws():
@@ -46,9 +59,10 @@ def _fake_laws():
 
     def law_table(*, quick=False, seed=0):
         calls.append({"quick": quick, "seed": seed})
-        return xr.Dataset({"fail": (("law",), np.array([0.125, 0.0]))}, coords={"law": ["smooth", "time_optimal"]})
+        return xr.Dataset({"fail": (("law",), np.array([0.125, 0.0]))}, coords={"law": ["smooth", "time_optimal"]},
+                          attrs={"command": "loiter laws --quick", "loiter_version": "0", "runtime_s": 1.5})
 
-    mod.law_table, mod.format_markdown, mod.calls = law_table, (lambda ds: LAWS_MD), calls
+    mod.law_table, mod.law_document, mod.SUMMARY, mod.calls = law_table, (lambda ds: LAWS_DOC), ("fail",), calls
     return mod
 
 
@@ -72,7 +86,7 @@ def run(tmp_path_factory):
     lines = []
     try:
         m = reproduce(tmp / "out", settings=Settings.for_mode(True, **TINY), scenarios_dir=_short_scenarios(tmp),
-                      screenshot=False, progress=lines.append)
+                      progress=lines.append)
     finally:
         mp.undo()
     return tmp / "out", m, lines, fake
@@ -120,12 +134,17 @@ def test_law_module_used_as_is(run):
     out, m, _, fake = run
     laws = next(s for s in m["steps"] if s["name"] == "laws")
     assert fake.calls == [{"quick": True, "seed": 0}]
-    assert laws["markdown"] == LAWS_MD
+    assert laws["markdown"] == LAWS_MD  # the document's Markdown
     assert laws["tables"]["laws_0"]["caption"] == "fixed target"
     assert laws["tables"]["laws_0"]["rows"][0] == ["smooth", "luenberger", "0", "0.125"]
-    assert (out / "laws" / "laws.md").read_text() == LAWS_MD
-    assert "law_table(quick=True, seed=0)" in laws["command"]
-    assert "<td>0.125</td>" in (out / "report.html").read_text()
+    # what `loiter laws` writes: the Markdown under a header naming the command, the CSV, the netCDF
+    assert (out / "laws" / "laws.md").read_text().endswith("\n\n" + LAWS_MD)
+    assert (out / "laws" / "laws.md").read_text().startswith("# loiter law table\n\nCommand: `loiter laws --quick`")
+    assert laws["outputs"] == ["laws/laws.md", "laws/laws.csv", "laws/laws.nc"]
+    assert laws["command"].startswith("loiter laws --out ") and laws["command"].endswith(" --quick")
+    page = (out / "report.html").read_text()
+    # the table is HTML from the document's cells, the heading and the prose beside it
+    assert "<td>0.125</td>" in page and "<h5>fixed target</h5>" in page and "<p>Law table, quick mode.</p>" in page
 
 
 def test_key_numbers(run):
@@ -204,16 +223,18 @@ def test_report_numbers_come_from_the_manifest(run):
 
 
 def test_failed_step_is_recorded_and_others_run(tmp_path, monkeypatch):
-    import loiter.reproduce as rp
+    import loiter.products as products
 
     def boom(ctx, rec):
         rec["command"] = "loiter linearize"
         raise RuntimeError("kaput")
 
-    steps = tuple(rp.Step(s.name, s.title, boom) if s.name == "linearize" else s for s in rp.STEPS)
-    monkeypatch.setattr(rp, "STEPS", steps)
-    m = reproduce(tmp_path, only=["hjb", "linearize"], settings=Settings.for_mode(True, **TINY), screenshot=False,
-                  progress=False)
+    class Broken(products.LinearisationProduct):
+        steps = (products.Step("linearize", "Linearisation", boom),)
+
+    monkeypatch.setattr(products, "PRODUCTS",
+                        tuple(Broken if p is products.LinearisationProduct else p for p in products.PRODUCTS))
+    m = reproduce(tmp_path, only=["hjb", "linearize"], settings=Settings.for_mode(True, **TINY), progress=False)
     st = {s["name"]: s for s in m["steps"]}
     assert st["linearize"]["status"] == "failed" and st["linearize"]["error"] == "RuntimeError: kaput"
     assert st["hjb"]["status"] == "ok"
@@ -229,9 +250,16 @@ def test_compare_module_used_as_is(tmp_path, monkeypatch):
         calls.append((suite_path, quick))
         return xr.Dataset({"summary_failed": ("cell", [0.0, 0.5])}, attrs={"seed": 7, "tolerance": 0.05})
 
-    mod.run_compare, mod.format_markdown = run_compare, (lambda ds: "| law | fail |\n|---|---|\n| a | 0.5 |\n")
+    doc = Document((Block("table", table=Table("", ("law", "fail"), (("a", "0.5"),))),))
+
+    def write_outputs(ds, out):
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "compare.md").write_text(doc.to_markdown())
+        return [out / "compare.md"]
+
+    mod.run_compare, mod.compare_document, mod.write_outputs = run_compare, (lambda ds: doc), write_outputs
     monkeypatch.setitem(sys.modules, "loiter.analysis.compare", mod)
-    m = reproduce(tmp_path, quick=True, only=["compare"], screenshot=False, progress=False)
+    m = reproduce(tmp_path, quick=True, only=["compare"], progress=False)
     (s,) = m["steps"]
     assert s["status"] == "ok" and calls == [(None, True)]
     assert s["seeds"] == {"seed": 7} and s["numbers"]["attrs"] == {"seed": 7, "tolerance": 0.05}
@@ -256,12 +284,16 @@ def test_quick_settings_are_smaller():
     assert f.laws_kwargs["quick"] is False
 
 
-def test_parse_markdown_tables():
-    md = "# T\n\n| a | b |\n|---|--:|\n| 1 | x |\n\ntext\n\n| c |\n|:-:|\n| 2 |\n| 3 |\nnot a table\n| q |\n"
-    t = parse_markdown_tables(md)
-    assert [x["caption"] for x in t] == ["T", "text"]
+def test_document_markdown_and_captions():
+    doc = Document((Block("heading", "T"), Block("table", table=Table("", ("a", "b"), (("1", "x"),), ("", "right"))),
+                    Block("prose", "some *text*\nover two lines"), Block("table", table=Table("", ("c",), (("2",), ("3",))))))
+    assert doc.to_markdown() == ("### T\n\n| a | b |\n|---|---:|\n| 1 | x |\n\nsome *text*\nover two lines\n\n"
+                                 "| c |\n|---|\n| 2 |\n| 3 |")
+    t = [x.to_json() for x in doc.captioned_tables()]
+    assert [x["caption"] for x in t] == ["T", "over two lines"]
     assert t[0]["columns"] == ["a", "b"] and t[0]["rows"] == [["1", "x"]]
     assert t[1]["rows"] == [["2"], ["3"]]
+    assert Document.from_json(doc.to_json()).tables[1] == doc.tables[1]
 
 
 def test_reproduce_cli(tmp_path):
@@ -269,7 +301,7 @@ def test_reproduce_cli(tmp_path):
 
     res = CliRunner().invoke(main, ["reproduce", "--help"])
     assert res.exit_code == 0 and "--quick" in res.output and "--only" in res.output
-    res = CliRunner().invoke(main, ["reproduce", "--out", str(tmp_path), "--only", "linearize", "--no-screenshot"])
+    res = CliRunner().invoke(main, ["reproduce", "--out", str(tmp_path), "--only", "linearize"])
     assert res.exit_code == 0, res.output
     m = json.loads((tmp_path / "manifest.json").read_text())
     assert [s["name"] for s in m["steps"]] == ["linearize"] and m["mode"] == "full"
@@ -282,7 +314,7 @@ def test_reproduce_cli(tmp_path):
 # loiter animate
 # --------------------------------------------------------------------------------------------
 def test_animate_writes_a_gif(run, tmp_path):
-    from loiter.animate import animate_flight
+    from loiter.figures.animate import animate_flight
 
     out, _, _, _ = run
     gif = (out / "fig4" / "flight.gif")
@@ -295,8 +327,8 @@ def test_animate_writes_a_gif(run, tmp_path):
 
 
 def test_animate_cli_and_errors(run, tmp_path):
-    from loiter.animate import animate_flight, frame_indices
     from loiter.cli import main
+    from loiter.figures.animate import animate_flight, frame_indices
 
     out, _, _, _ = run
     nc = out / "fig2" / "result.nc"

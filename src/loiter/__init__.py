@@ -43,18 +43,11 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("loiter")
-    except PackageNotFoundError:  # running from a source tree without installation
-        return "0.0.0+unknown"
-
-
 def __getattr__(name: str):
     if name == "__version__":  # importlib.metadata alone costs more than the rest of `loiter --help`
-        value = globals()["__version__"] = _version()
+        from ._version import version
+
+        value = globals()["__version__"] = version()
         return value
     if name in _LAZY:
         value = getattr(import_module(f".{_LAZY[name]}", __name__), name)

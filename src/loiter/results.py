@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from . import __version__, engine
+from . import engine
+from ._version import version
 from ._io import atomic_write
 from .metrics import reduced_from_recording
 
@@ -82,7 +83,7 @@ def build_dataset(sc, pre, rec, met, status, integrator: str, extra: dict | None
                                                                  if name in _MET_LONG else {})})
     ds.attrs.update({
         "title": f"loiter simulation: {sc.name}",
-        "loiter_version": __version__,
+        "loiter_version": version(),
         "scenario_toml": sc.to_toml(),
         "seed": int(sc.run.seed),
         "integrator": integrator,

@@ -47,10 +47,10 @@ log = logging.getLogger(__name__)
 
 def fingerprint(spec) -> str:
     """A hash of the sweep's full specification (its JSON form) and the package version."""
-    from . import __version__
+    from ._version import version
 
     text = json.dumps({"spec": spec.model_dump(mode="json"), "kind": type(spec).__name__,
-                       "version": __version__}, sort_keys=True)
+                       "version": version()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 

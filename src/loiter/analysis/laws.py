@@ -37,10 +37,13 @@ import time
 import numpy as np
 import xarray as xr
 
-from .. import __version__, engine
+from .. import engine
+from .._version import version
 from ..batch import Batch
+from ..document import Block, Document, Table
 from ..scenario import Scenario
 from ..synthesis import min_time
+from .quantile import failure_quantile
 
 #: (label, guidance section) in table order
 LAWS = (
@@ -94,16 +97,6 @@ def _scenario(guidance: dict, observer: dict, sensor: dict | None, horizon: floa
     return base.replace(**over)
 
 
-def _quantile(x: np.ndarray, q: float) -> float:
-    """Quantile with failures as ``inf``: ``inf`` when more than ``1 - q`` of the runs failed."""
-    x = np.sort(np.where(np.isfinite(x), x, np.inf))
-    k = q * (x.size - 1)
-    lo, hi = int(math.floor(k)), int(math.ceil(k))
-    if not np.isfinite(x[hi]):
-        return math.inf
-    return float(x[lo] + (x[hi] - x[lo]) * (k - lo))
-
-
 def _fly(sc: Scenario, x: np.ndarray, y: np.ndarray, tol: float | None = None):
     met, status = Batch(sc, x, y).run(early_stop=True, hold=2.0 * math.pi, tol=tol)
     settle = np.where(status == engine.CONVERGED, met[:, 0], np.nan)
@@ -148,11 +141,11 @@ def law_table(*, quick: bool = False, seed: int = 0) -> xr.Dataset:
     for idx in np.ndindex(*shape[:3]):
         t, r = settle[idx], ratio[idx]
         ok = np.isfinite(t)
-        summary["time_median"][idx] = _quantile(t, 0.5)
-        summary["time_p90"][idx] = _quantile(t, 0.9)
+        summary["time_median"][idx] = failure_quantile(t, 0.5)
+        summary["time_p90"][idx] = failure_quantile(t, 0.9)
         summary["ratio_mean"][idx] = float(np.mean(r[ok])) if ok.any() else math.nan
-        summary["ratio_median"][idx] = _quantile(r, 0.5)
-        summary["ratio_p90"][idx] = _quantile(r, 0.9)
+        summary["ratio_median"][idx] = failure_quantile(r, 0.5)
+        summary["ratio_p90"][idx] = failure_quantile(r, 0.9)
         summary["fail"][idx] = float(np.mean(~ok))
         summary["switches_per_time"][idx] = float(np.median(switches[idx]))
 
@@ -178,7 +171,7 @@ def law_table(*, quick: bool = False, seed: int = 0) -> xr.Dataset:
                 "noise": [lab for lab, _ in NOISE], "start": np.arange(x.size)},
         attrs={
             "title": "loiter law table: time to stay within 1 % of R of the loiter circle",
-            "loiter_version": __version__, "quick": int(quick), "seed": seed,
+            "loiter_version": version(), "quick": int(quick), "seed": seed,
             "n_starts": int(x.size), "start_radius_min": R_MIN, "start_radius_max": R_MAX,
             "horizon": mode["horizon"], "dt": base.run.dt / norm.time, "tolerance": base.run.tolerance,
             "loiter_radius_m": norm.length, "time_scale_s": norm.time, "umax": 1.0,
@@ -208,41 +201,43 @@ def _num(v: float, fmt: str = "{:.2f}") -> str:
     return fmt.format(v)
 
 
-def format_markdown(ds: xr.Dataset) -> str:
+def law_document(ds: xr.Dataset) -> Document:
     """The table (one row per law × observer × noise; state feedback once, it ignores the sensor)
-    and the goal line, as Markdown."""
+    between the description of the starts and the goal line."""
     a = ds.attrs
-    lines = [
+    intro = (
         f"Starts: {a['n_starts']} fixed (seed {a['seed']}), {a['start_radius_min']:g}–{a['start_radius_max']:g} R "
         f"from the target, any bearing; horizon {a['horizon']:g} R/v; HALE vehicle (R = {a['loiter_radius_m']:.1f} m, "
         f"R/v = {a['time_scale_s']:.3f} s, umax = 1); RK4, dt = {a['dt']:.4f} R/v. Times in R/v; "
-        "quantiles count a failure as never.",
-        "",
-        "| observer | noise | law | time-to-1 % median | p90 | ratio mean | ratio median | ratio p90 "
-        "| fail | switches / (R/v) |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
-    ]
+        "quantiles count a failure as never.")
+    columns = ("observer", "noise", "law", "time-to-1 % median", "p90", "ratio mean", "ratio median", "ratio p90",
+               "fail", "switches / (R/v)")
+    rows = []
     for obs in ds.observer.values:
         for noise in ds.noise.values:
             if obs == "state feedback" and noise != ds.noise.values[0]:
                 continue  # the truth: the sensor is not used
             for law in ds.law.values:
                 c = ds.sel(law=law, observer=obs, noise=noise)
-                lines.append(
-                    f"| {obs} | {noise if obs != 'state feedback' else '(truth)'} | {law} | "
-                    f"{_num(float(c.time_median), '{:.1f}')} | {_num(float(c.time_p90), '{:.1f}')} | "
-                    f"{_num(float(c.ratio_mean))} | {_num(float(c.ratio_median))} | "
-                    f"{_num(float(c.ratio_p90))} | {100 * float(c.fail):.0f} % | "
-                    f"{_num(float(c.switches_per_time))} |")
+                rows.append((
+                    str(obs), str(noise) if obs != "state feedback" else "(truth)", str(law),
+                    _num(float(c.time_median), "{:.1f}"), _num(float(c.time_p90), "{:.1f}"),
+                    _num(float(c.ratio_mean)), _num(float(c.ratio_median)),
+                    _num(float(c.ratio_p90)), f"{100 * float(c.fail):.0f} %",
+                    _num(float(c.switches_per_time))))
     met = "met" if a["goal_met"] else "NOT met"
-    lines += [
-        "",
+    goal = (
         f"Goal (state feedback, exact range, starts outside 2R): fast law mean ratio to min_time "
         f"{_num(a['goal_fast_ratio_mean'], '{:.3f}')} (goal < {a['goal_ratio']:g}: {met}; "
         f"{100 * a['goal_fast_fail']:.0f} % failed); law of [3]: "
         f"{_num(a['goal_smooth_ratio_mean'], '{:.3f}')} ({100 * a['goal_smooth_fail']:.0f} % failed at 1 %). "
         f"At a {100 * a['coarse_tolerance']:g} % tolerance: fast {_num(a['coarse_fast_ratio_mean'], '{:.3f}')} "
         f"({100 * a['coarse_fast_fail']:.0f} % failed), [3] {_num(a['coarse_smooth_ratio_mean'], '{:.3f}')} "
-        f"({100 * a['coarse_smooth_fail']:.0f} % failed).",
-    ]
-    return "\n".join(lines) + "\n"
+        f"({100 * a['coarse_smooth_fail']:.0f} % failed).")
+    table = Table("", columns, tuple(rows), align=("",) * 3 + ("right",) * 7)
+    return Document((Block("prose", intro), Block("table", table=table), Block("prose", goal)))
+
+
+def format_markdown(ds: xr.Dataset) -> str:
+    """:func:`law_document` as Markdown."""
+    return law_document(ds).to_markdown() + "\n"

@@ -1,4 +1,4 @@
-"""``loiter animate``: a GIF of a flight written by ``loiter simulate`` (see :mod:`loiter.animate`)."""
+"""``loiter animate``: a GIF of a flight written by ``loiter simulate`` (see :mod:`loiter.figures.animate`)."""
 
 from __future__ import annotations
 
@@ -40,12 +40,12 @@ def command(result, out, force, fps, frames, stride, run, trail, dpi):
         raise ConfigError("--frames / --stride: give either --frames or --stride, not both")
     out = out or result.with_name("flight.gif")
     guard = OutDir(out, force=force, file=True, suffixes=(".gif",))
-    from ..animate import open_flight
+    from ..figures.animate import open_flight
 
     ds = open_flight(result)  # refuses what is not a loiter result before anything is drawn
     trail_s = None if trail is None else trail.seconds(float(ds.attrs["time_scale_s"]))
     with guard:
-        from ..animate import animate_flight
+        from ..figures.animate import animate_flight
 
         path = animate_flight(ds, out, run=run, fps=fps, frames=frames, stride=stride, trail_s=trail_s, dpi=dpi)
     wrote(path)

@@ -38,12 +38,11 @@ def command(scenario, alphas, extent, n, horizon: Duration, tolerance, out, forc
     h = horizon.normalised(sc.normalisation().time)
     spec = _sweep.build_spec(BasinSpec, {"scenario_toml": sc.to_toml(), "extent": extent, "n": n,
                                          "horizon_norm": h, "tolerance": tolerance, **kw})
-    ds = _sweep.run(spec, guard, scheduler, workers)
-    with guard:
-        from ..figures.basin import plot_basin
+    from ..products.basin import basin
 
-        plot_basin(ds).savefig(out / "basin.png", dpi=110)
+    with guard:
+        ds, paths = basin(spec, guard.path, scheduler=scheduler, workers=workers, progress=_sweep.show_progress())
     click.echo(f"basin over [-{extent:g}, {extent:g}]^2, {n}x{n} starts, horizon {h:g} R/v, tolerance {100 * tolerance:g} % R")
     for a, f, t in zip(ds.alpha.values, ds.basin_fraction.values, ds.median_settle_time.values):
         click.echo(f"  alpha = {a:8.3g}: {100 * f:6.2f} % converge, median settle time {t:8.1f} R/v")
-    wrote(out / "result.nc", out / "basin.png")
+    wrote(*paths)

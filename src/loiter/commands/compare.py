@@ -28,13 +28,13 @@ def command(suite_path, quick, no_progress, out, force):
     of the turn command per minute. Prints the Markdown table.
     """
     guard = OutDir(out, force=force)
-    from ..analysis.compare import default_suite_path, format_markdown, run_compare, write_outputs
+    from ..analysis.compare import default_suite_path
+    from ..products.tables import compare
 
     path = default_suite_path() if suite_path is None else suite_path
     with guard:
-        ds = run_compare(path, quick=quick, progress=show_progress() and not no_progress)
-        written = write_outputs(ds, out)
-    click.echo(format_markdown(ds))
+        ds, doc, written = compare(path, out, quick=quick, progress=show_progress() and not no_progress)
+    click.echo(doc.to_markdown() + "\n")
     wrote(*written)
     click.echo(f"{ds.sizes['cell']} cells x {ds.sizes['run']} starts in {ds.attrs['runtime_s']:.1f} s "
                f"({ds.attrs['mode']} mode, suite {path})")

@@ -29,24 +29,14 @@ def command(scenario, kind, max_fraction, points, out, force):
     with guard:
         import numpy as np
 
-        from ..analysis.disturbance import disturbance_curve
-        from ..figures.disturbance import plot_disturbance
-        from ..results import write_netcdf
+        from ..products.disturbance import disturbance
 
         fractions = np.linspace(0.0, max_fraction, points)
-        curves, written = [], []
-        for k in (["target", "wind"] if kind == "both" else [kind]):
-            ds = disturbance_curve(sc, kind=k, fractions=fractions, progress=show_progress())
-            curves.append(ds)
-            written.append(write_netcdf(ds, out / f"disturbance_{k}.nc"))
-            R = ds.attrs["loiter_radius_m"]
-            table = ds[["speed", "mean_error", "max_error"]].to_dataframe()
-            table["mean_error_m"], table["max_error_m"] = table["mean_error"] * R, table["max_error"] * R
-            table.to_csv(out / f"disturbance_{k}.csv")
-            written.append(out / f"disturbance_{k}.csv")
-            click.echo(f"{k}: speed/airspeed -> steady |range - R| mean / max [m]")
-            for f, m, x in zip(fractions, ds["mean_error"].values * R, ds["max_error"].values * R):
-                click.echo(f"  {f:5.3f}  {m:9.2f}  {x:9.2f}")
-        fig = plot_disturbance(curves)
-        fig.savefig(out / "disturbance.png", dpi=110)
-    wrote(*written, out / "disturbance.png")
+        kinds = ("target", "wind") if kind == "both" else (kind,)
+        curves, written = disturbance(sc, out, kinds=kinds, fractions=fractions, progress=show_progress())
+    for k, ds in zip(kinds, curves):
+        R = ds.attrs["loiter_radius_m"]
+        click.echo(f"{k}: speed/airspeed -> steady |range - R| mean / max [m]")
+        for f, m, x in zip(fractions, ds["mean_error"].values * R, ds["max_error"].values * R):
+            click.echo(f"  {f:5.3f}  {m:9.2f}  {x:9.2f}")
+    wrote(*written)

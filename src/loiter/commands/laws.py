@@ -22,20 +22,10 @@ def command(quick, seed, out, force):
     behind the paper's observer (alpha = 1, 3, 30), with an exact and a noisy range.
     """
     guard = OutDir(out, force=force)
-    from ..analysis.laws import SUMMARY, format_markdown, law_table
-    from ..results import write_netcdf
+    from ..products.tables import laws
 
     with guard:
-        ds = law_table(quick=quick, seed=seed)
-        if seed:
-            ds.attrs["command"] += f" --seed {seed}"
-        text = format_markdown(ds)
-        out.mkdir(parents=True, exist_ok=True)
-        header = (f"# loiter law table\n\nCommand: `{ds.attrs['command']}` (loiter {ds.attrs['loiter_version']}, "
-                  f"{ds.attrs['runtime_s']:.0f} s).\n\n")
-        (out / "laws.md").write_text(header + text)
-        ds[list(SUMMARY)].to_dataframe().to_csv(out / "laws.csv")
-        write_netcdf(ds, out / "laws.nc")
-    click.echo(text)
-    wrote(out / "laws.md", out / "laws.csv", out / "laws.nc")
+        ds, doc, paths = laws(out, quick=quick, seed=seed)
+    click.echo(doc.to_markdown() + "\n")
+    wrote(*paths)
     click.echo(f"law table in {ds.attrs['runtime_s']:.1f} s")

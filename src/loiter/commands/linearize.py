@@ -26,9 +26,12 @@ def command(scenario, alphas, out, force):
     """
     guard = OutDir(out, force=force) if out is not None else None
     sc = load_scenario_arg(scenario)
-    from ..analysis.linearize import linearize as run
+    import contextlib
 
-    ds = run(sc, alphas) if alphas else run(sc)
+    from ..products.linearisation import linearisation
+
+    with guard if guard is not None else contextlib.nullcontext():
+        ds, paths = linearisation(sc, alphas, out if guard is not None else None)
     click.echo(f"linearisation at P* of law {ds.attrs['guidance']!r} ({ds.attrs['direction']}); rates in 1/(R/v)")
     click.echo(f"{'alpha':>8}  {'error rate':>10}  {'feedback rate':>13}  centre  eigenvalues")
     for a in ds.alpha.values:
@@ -41,10 +44,5 @@ def command(scenario, alphas, out, force):
                    "convergence is slower than exponential (like 1/ln t for the law of [3]; docs/theory.md §4)")
     if not bool(ds.smooth.all()):
         click.echo("warning: the law is not differentiable at P*; these eigenvalues are not meaningful")
-    if guard is not None:
-        from ..results import write_netcdf
-
-        with guard:
-            ds2 = ds.assign(eigenvalues_real=ds.eigenvalues.real,
-                            eigenvalues_imag=ds.eigenvalues.imag).drop_vars("eigenvalues")
-            wrote(write_netcdf(ds2, out / "linearize.nc"))
+    if paths:
+        wrote(*paths)

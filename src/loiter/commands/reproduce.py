@@ -39,11 +39,9 @@ class _StepChoice(click.Choice):
               default=None, help="Folder holding the paper's scenario TOML files (default: the scenarios "
                                  "shipped with the package).")
 @click.option("--no-report", is_flag=True, help="Write the manifest only.")
-@click.option("--no-screenshot", is_flag=True,
-              help="Do not render the report in headless Chromium (done by default when /usr/bin/chromium exists).")
 @out_options("loiter-out", "Folder for every output, manifest.json and report.html.")
 @verbosity_options
-def command(quick, only, skip, scenarios_dir, no_report, no_screenshot, out, force):
+def command(quick, only, skip, scenarios_dir, no_report, out, force):
     """Regenerate the paper's Figures 1-4 and this project's extended results into OUT.
 
     Steps: figure1 (synthesis, closed form vs Dubins), hjb (HJB observed order), figure2-4 (the
@@ -59,7 +57,7 @@ def command(quick, only, skip, scenarios_dir, no_report, no_screenshot, out, for
 
     with guard:
         m = reproduce(out, quick=quick, only=only or None, skip=skip, scenarios_dir=scenarios_dir,
-                      report=not no_report, screenshot=not no_screenshot, progress=log.info)
+                      report=not no_report, progress=log.info)
     for s in m["steps"]:
         extra = {"ok": "", "skipped": f": {s.get('reason')}", "failed": f": {s.get('error')}"}[s["status"]]
         click.echo(f"{s['name']:<12} {s['status']}{extra} ({s['wall_time_s']:.1f} s)")

@@ -44,17 +44,11 @@ def command(scenario, alpha, horizon, integrator, direction, no_figure, out, for
     if over:
         sc = sc.replace(**over)
     with guard:
-        from .. import simulate as run_simulation
         from ..metrics import settle_time
-        from ..results import status_names, write_netcdf
+        from ..products.flights import fly
+        from ..results import status_names
 
-        ds = run_simulation(sc, integrator=integrator)
-        path = write_netcdf(ds, out / "result.nc")
-        figure = None
-        if not no_figure:
-            from ..figures.flight import save_flight
-
-            figure = save_flight(ds, out)
+        ds, paths = fly(sc, out, integrator=integrator, figure=not no_figure)
     R = ds.attrs["loiter_radius_m"]
     rate = math.degrees(ds.attrs["airspeed_m_per_s"] / R)
     tol = ds.attrs["tolerance"]
@@ -74,4 +68,4 @@ def command(scenario, alpha, horizon, integrator, direction, no_figure, out, for
             f"  steady |radius error|        : mean {float(d.steady_mean_abs_radius_error):.2f} m, max {float(d.steady_max_abs_radius_error):.2f} m (last revolutions)\n"
             f"  final observer error |ẑ-z|   : {float(d.final_err_norm):.3e} (normalised)\n"
             f"  max |u|                      : {float(d.max_abs_u):.3f} of the loiter rate ({float(d.max_abs_u) * rate:.2f} deg/s)")
-    wrote(path, *([figure] if figure else []))
+    wrote(*paths)

@@ -24,17 +24,12 @@ def command(n, extent, n_check, out, force):
     form against an independent minimisation of the Dubins distance over the merge point.
     """
     guard = OutDir(out, force=force)
-    import numpy as np
-
-    from ..figures.synthesis import draw_synthesis
-    from ..synthesis import min_time, min_time_dubins
+    from ..products.synthesis import CHECK_BOX, dubins_check, synthesis_figure
 
     with guard:
-        paths = draw_synthesis(out, n=n, extent=extent)
+        paths = synthesis_figure(out, n=n, extent=extent)
     wrote(*paths)
     if n_check:
-        rng = np.random.default_rng(0)
-        x, y = rng.uniform(-8.0, 8.0, (2, n_check))
-        err = np.max(np.abs(min_time(x, y) - min_time_dubins(x, y)))
-        click.echo(f"closed form vs Dubins minimisation on {n_check} random points in [-8, 8]^2: "
-                   f"max |dT| = {err:.2e} (R/v)")
+        check = dubins_check(n_check)
+        click.echo(f"closed form vs Dubins minimisation on {n_check} random points in "
+                   f"[{CHECK_BOX[0]:g}, {CHECK_BOX[1]:g}]^2: max |dT| = {check.dubins_max_abs_dT:.2e} (R/v)")

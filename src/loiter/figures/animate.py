@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 __all__ = ["animate_flight", "frame_indices", "open_flight"]
 
@@ -43,7 +43,7 @@ def open_flight(path) -> "xarray.Dataset":  # noqa: F821
         One line naming the file: missing, a folder, empty, not netCDF (text, truncated, ...), or
         a netCDF that is not a simulation result (missing variables or attributes).
     """
-    from .results import open_result
+    from ..results import open_result
 
     path = Path(path)
     label = f"RESULT {str(path)!r}"
