@@ -8,6 +8,7 @@ tests read its manifest and report.
 
 from __future__ import annotations
 
+import html
 import json
 import re
 import sys
@@ -204,7 +205,7 @@ def test_report_is_self_contained(run):
     assert f'data-expected-images="{len(imgs)}"' in page
     assert "Content-Security-Policy" in page
     # the scenario definitions are on the page
-    assert 'name = "paper-fig4-moving-target"' in page.replace("&quot;", '"')
+    assert 'name = "paper-fig4-moving-target"' in html.unescape(page)
 
 
 def test_report_numbers_come_from_the_manifest(run):
