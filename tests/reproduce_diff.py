@@ -6,7 +6,8 @@ netCDF file, and the numbers the two reports quote.
 Timings (wall times, ``*_time_s`` of the check itself, the law table's ``runtime_s``, the HJB
 table's time column) differ from run to run and are left out. A netCDF file is compared byte for
 byte; where the bytes differ, its data and attributes are compared (attributes that record a
-time or a run time left out) and the difference is printed. Exits with 1 on any difference.
+time, a run time or the suite file's path left out) and the difference is printed. The commands
+quoted on the report are left out of its numbers. Exits with 1 on any difference.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ def report_numbers(out: Path) -> list[str]:
     raw = re.sub(r"data:[^\"']+", "", raw)
     raw = raw[: raw.find('<section id="provenance">')] if '<section id="provenance">' in raw else raw
     raw = re.sub(r"Reproduce this step alone \([^)]*\)", "", raw)
+    raw = re.sub(r"<pre><code>.*?</code></pre>", "", raw, flags=re.S)  # the commands: not results
     raw = re.sub(r'<p class="meta">.*?</p>', "", raw, flags=re.S)
     raw = re.sub(r'<table data-table="hjb.hjb">.*?</table>', "", raw, flags=re.S)  # its time column
     text = html.unescape(re.sub(r"<[^>]+>", " ", raw))
@@ -59,13 +61,13 @@ def netcdf_diff(a: Path, b: Path) -> str | None:
     import xarray as xr
 
     with xr.open_dataset(a) as da, xr.open_dataset(b) as db:
-        skip = {"runtime_s", "created", "created_utc"}
+        skip = {"runtime_s", "created", "created_utc", "suite_path"}  # timings; where the suite file was read
         for ds in (da, db):
             for k in list(ds.attrs):
                 if k in skip:
                     del ds.attrs[k]
         if da.identical(db):
-            return "bytes differ, data and attributes identical (timings left out)"
+            return "bytes differ, data and attributes identical (timings and the suite's path left out)"
         names = sorted(k for k in set(da.variables) | set(db.variables)
                        if k not in da.variables or k not in db.variables or not da[k].identical(db[k]))
         attrs = sorted(k for k in set(da.attrs) | set(db.attrs) if da.attrs.get(k) != db.attrs.get(k))

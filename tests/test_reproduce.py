@@ -361,3 +361,25 @@ def test_sizes_are_recorded_and_stated_in_the_report(run):
     assert 'class="sizes-banner" data-mode="quick"' in page
     for name in ("figure1", "hjb", "basin", "disturbance", "laws"):
         assert f'data-sizes="{name}" data-full-size="no"' in page, name
+
+
+def test_reproduce_diff_finds_a_changed_number(run, tmp_path, capsys):
+    """tests/reproduce_diff.py (the before/after check of a refactoring): a folder against itself
+    has no difference; a changed number in the manifest and on the page is found."""
+    import shutil
+
+    from reproduce_diff import main as diff
+
+    from loiter.report import write_report
+
+    out, m, _, _ = run
+    assert diff(str(out), str(out)) == 0
+    other = tmp_path / "other"
+    shutil.copytree(out, other)
+    m = json.loads(json.dumps(m))
+    next(s for s in m["steps"] if s["name"] == "figure4")["numbers"]["steady_mean_abs_radius_error_m"] = 987.654
+    (other / "manifest.json").write_text(json.dumps(m))
+    write_report(other, m)
+    assert diff(str(out), str(other)) == 1
+    text = capsys.readouterr().out
+    assert "step figure4: numbers differ" in text and "report numbers differ" in text and "+987.7" in text

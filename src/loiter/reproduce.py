@@ -149,7 +149,8 @@ def step_sizes(name: str, settings: Settings) -> dict | None:
     """Which sizes produced step ``name``'s numbers, and how they relate to the full run's (the one
     the README quotes): ``{"used", "full", "same_as_full"}``; ``None`` for a step without sizes (the
     paper's three flights are the same in both modes)."""
-    f = _by_name()[name].sizes
+    step = _by_name().get(name)
+    f = step.sizes if step is not None else None
     if f is None:
         return None
     used, full = f(settings), f(Settings.for_mode(False))
