@@ -42,8 +42,8 @@ def step_numbers(out: Path) -> dict:
     return res
 
 
-def report_numbers(out: Path) -> list[str]:
-    """The numbers of the report's text, sections on timings and provenance left out."""
+def report_text(out: Path) -> str:
+    """The report's text (tags removed, white space collapsed), timings, commands and provenance left out."""
     raw = (out / "report.html").read_text()
     raw = re.sub(r"data:[^\"']+", "", raw)
     raw = raw[: raw.find('<section id="provenance">')] if '<section id="provenance">' in raw else raw
@@ -51,8 +51,12 @@ def report_numbers(out: Path) -> list[str]:
     raw = re.sub(r"<pre><code>.*?</code></pre>", "", raw, flags=re.S)  # the commands: not results
     raw = re.sub(r'<p class="meta">.*?</p>', "", raw, flags=re.S)
     raw = re.sub(r'<table data-table="hjb.hjb">.*?</table>', "", raw, flags=re.S)  # its time column
-    text = html.unescape(re.sub(r"<[^>]+>", " ", raw))
-    return re.findall(r"[-+−]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", text)
+    return re.sub(r"\s+", " ", html.unescape(re.sub(r"<[^>]+>", " ", raw))).strip()
+
+
+def report_numbers(out: Path) -> list[str]:
+    """The numbers of :func:`report_text`."""
+    return re.findall(r"[-+−]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", report_text(out))
 
 
 def netcdf_diff(a: Path, b: Path) -> str | None:
@@ -103,6 +107,17 @@ def main(a: str, b: str) -> int:
             print("  " + line)
     else:
         print(f"report: the same {len(ra)} numbers")
+    ta, tb = report_text(A), report_text(B)
+    if ta != tb:
+        import difflib
+
+        bad += 1
+        print("report text differs (white space collapsed):")
+        sm = difflib.SequenceMatcher(None, ta, tb, autojunk=False)
+        for op, i1, i2, j1, j2 in [c for c in sm.get_opcodes() if c[0] != "equal"][:20]:
+            print(f"  {op}: {ta[max(0, i1 - 40):i2 + 10]!r} -> {tb[max(0, j1 - 40):j2 + 10]!r}")
+    else:
+        print(f"report: the same text ({len(ta)} characters)")
     print("no difference" if not bad else f"{bad} difference(s)")
     return 1 if bad else 0
 

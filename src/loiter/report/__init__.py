@@ -136,7 +136,11 @@ class Page:
         return self._render("status_note.html.j2", name=name, s=self.steps.get(name))
 
     def size_tag(self, name):
-        return self._render("size_tag.html.j2", z=(self.steps.get(name) or {}).get("sizes"))
+        """`` (sizes; not the README's full-size numbers)`` after a claim of a run at other sizes, else empty."""
+        from markupsafe import Markup
+
+        tag = self._render("size_tag.html.j2", z=(self.steps.get(name) or {}).get("sizes"))
+        return Markup(" ") + tag if tag else tag
 
     def img(self, rel: str | None, alt: str, cls: str = "fig"):
         from markupsafe import Markup, escape
