@@ -117,3 +117,12 @@ def test_synthesis_command_and_step_share_the_check(tmp_path):
                   settings=Settings.for_mode(True, synthesis_n=51, dubins_points=50))
     assert m["steps"][0]["numbers"]["dubins_max_abs_dT"] == check.dubins_max_abs_dT
     assert m["steps"][0]["command"].startswith("loiter synthesis ") and "--check 50" in m["steps"][0]["command"]
+
+
+def test_a_table_checks_its_shape():
+    from loiter.document import Table
+
+    with pytest.raises(ValueError, match="row 1 has 1 cells, not 2"):
+        Table("t", ("a", "b"), (("1", "2"), ("3",)))
+    with pytest.raises(ValueError, match="align must give one of"):
+        Table("t", ("a", "b"), (), ("left",))

@@ -27,6 +27,15 @@ class Table:
     #: empty tuple: ``---`` for every column
     align: tuple[str, ...] = ()
 
+    def __post_init__(self):
+        n = len(self.columns)
+        if self.align and (len(self.align) != n or not set(self.align) <= {"left", "right", ""}):
+            raise ValueError(f"table {self.caption!r}: align must give one of 'left', 'right', '' per column "
+                             f"({n} columns), got {self.align!r}")
+        bad = [i for i, r in enumerate(self.rows) if len(r) != n]
+        if bad:
+            raise ValueError(f"table {self.caption!r}: row {bad[0]} has {len(self.rows[bad[0]])} cells, not {n}")
+
     def to_json(self) -> dict:
         return {"caption": self.caption, "columns": list(self.columns), "rows": [list(r) for r in self.rows]}
 

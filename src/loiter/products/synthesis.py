@@ -159,10 +159,6 @@ _CLAIM = """
 """
 
 
-def _g(v) -> str:
-    return f"{v:g}" if isinstance(v, float) else str(v)
-
-
 class SynthesisProduct(Product):
     steps = (
         Step("figure1", "Figure 1: time-optimal synthesis (closed form vs Dubins minimisation)", _step_figure1,
