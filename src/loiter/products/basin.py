@@ -114,19 +114,7 @@ _SECTION = """
 {% set al, fr = n.alphas, n.basin_fraction %}
 {% set lo, hi = al | min, al | max %}
 {% set f_lo, f_hi = n.fraction_at_smallest_alpha, n.fraction_at_largest_alpha %}
-<p>Theorem 1 promises, for any compact set of starts, a gain α large enough that the coupled loop converges from all
-of it. Over a {{ par.n | fmt }} × {{ par.n | fmt }} grid of reduced starts in [−{{ par.extent | fmt }},
-{{ par.extent | fmt }}]² loiter radii (estimate started from the range only), a run counts as converged when it
-stays within {{ par.tolerance | pct }} of R for a revolution within {{ par.horizon_norm | fmt }} R/v. The converging
-fraction is <b>{{ f_lo | pct }}</b> at α = {{ lo | fmt }} and <b>{{ f_hi | pct }}</b> at α = {{ hi | fmt }}; it
-{% if n.monotone_in_alpha %}grows with α{% else %}does not grow monotonically with α (lowest, {{ fr | min | pct }},
-at α = {{ al[fr.index(fr | min)] | fmt }}), {% if (f_hi or 0) > (f_lo or 0) %}but it is higher at the largest α than
-at the smallest{% else %}and it is not higher at the largest α than at the smallest{% endif %}{% endif %}. At α =
-{{ hi | fmt }} {% if f_hi is not none and f_hi >= 1.0 %}every start of the grid converges, as the theorem predicts
-for a large enough gain{% else %}not every start converges yet: the gain the theorem asks for this set is larger, or
-the horizon too short{% endif %}. The median settle time is {{ n.median_settle_time_norm[0] | fmt(3) }} R/v at α =
-{{ al[0] | fmt }} and {{ n.median_settle_time_norm[-1] | fmt(3) }} R/v at α = {{ al[-1] | fmt }}. The tolerance is
-wide because the law of [3] converges slowly (centre manifold above).</p>
+<p>Theorem 1 promises, for any compact set of starts, a gain α large enough that the coupled loop converges from all of it. Over a {{ par.n | fmt }} × {{ par.n | fmt }} grid of reduced starts in [−{{ par.extent | fmt }}, {{ par.extent | fmt }}]² loiter radii (estimate started from the range only), a run counts as converged when it stays within {{ par.tolerance | pct }} of R for a revolution within {{ par.horizon_norm | fmt }} R/v. The converging fraction is <b>{{ f_lo | pct }}</b> at α = {{ lo | fmt }} and <b>{{ f_hi | pct }}</b> at α = {{ hi | fmt }}; it {% if n.monotone_in_alpha %}grows with α{% else %}does not grow monotonically with α (lowest, {{ fr | min | pct }}, at α = {{ al[fr.index(fr | min)] | fmt }}), {% if (f_hi or 0) > (f_lo or 0) %}but it is higher at the largest α than at the smallest{% else %}and it is not higher at the largest α than at the smallest{% endif %}{% endif %}. At α = {{ hi | fmt }} {% if f_hi is not none and f_hi >= 1.0 %}every start of the grid converges, as the theorem predicts for a large enough gain{% else %}not every start converges yet: the gain the theorem asks for this set is larger, or the horizon too short{% endif %}. The median settle time is {{ n.median_settle_time_norm[0] | fmt(3) }} R/v at α = {{ al[0] | fmt }} and {{ n.median_settle_time_norm[-1] | fmt(3) }} R/v at α = {{ al[-1] | fmt }}. The tolerance is wide because the law of [3] converges slowly (centre manifold above).</p>
 {{ page.step_table("basin", "basin", ["α", "basin fraction", "median settle time [R/v]"], 4) }}
 {{ page.command("basin") }}
 {% endif %}
@@ -135,9 +123,7 @@ wide because the law of [3] converges slowly (centre manifold above).</p>
 
 _CLAIM = """
 {% set n = r.basin %}
-{% if n %}<a href="#basin">Theorem 1, semi-global stabilisation</a>: the basin fraction goes from
-{{ n.fraction_at_smallest_alpha | pct }} at α = {{ n.alphas | min | fmt }} to
-{{ n.fraction_at_largest_alpha | pct }} at α = {{ n.alphas | max | fmt }}{{ page.size_tag("basin") }}.{% endif %}
+{% if n %}<a href="#basin">Theorem 1, semi-global stabilisation</a>: the basin fraction goes from {{ n.fraction_at_smallest_alpha | pct }} at α = {{ n.alphas | min | fmt }} to {{ n.fraction_at_largest_alpha | pct }} at α = {{ n.alphas | max | fmt }}{{ page.size_tag("basin") }}.{% endif %}
 """
 
 

@@ -102,12 +102,7 @@ _SECTION = """
 {{ page.img(page.output("disturbance", ".png"), "steady loiter error against disturbance speed") }}
 {% set fr, tm, wm = n.fractions, n.target_mean_error_m, n.wind_mean_error_m %}
 {% if fr and tm and wm %}
-<p>Flying the default scenario from {{ page.step("disturbance").params.get("headings_deg", []) | length | fmt }}
-initial headings for each speed: the steady mean |range − R| goes from {{ tm[0] | fmt(3) }} m with a fixed target to
-{{ tm[-1] | fmt(3) }} m for a target moving at {{ fr[-1] | pct }} of the airspeed, and from {{ wm[0] | fmt(3) }} m
-to {{ wm[-1] | fmt(3) }} m for a wind of the same speed (loiter radius {{ n.loiter_radius_m | fmt }} m). The bias
-grows with the unmodelled motion: beyond slow targets the drone no longer loiters at the commanded radius, and a
-target-velocity (or wind) estimate is needed.</p>
+<p>Flying the default scenario from {{ page.step("disturbance").params.get("headings_deg", []) | length | fmt }} initial headings for each speed: the steady mean |range − R| goes from {{ tm[0] | fmt(3) }} m with a fixed target to {{ tm[-1] | fmt(3) }} m for a target moving at {{ fr[-1] | pct }} of the airspeed, and from {{ wm[0] | fmt(3) }} m to {{ wm[-1] | fmt(3) }} m for a wind of the same speed (loiter radius {{ n.loiter_radius_m | fmt }} m). The bias grows with the unmodelled motion: beyond slow targets the drone no longer loiters at the commanded radius, and a target-velocity (or wind) estimate is needed.</p>
 {% endif %}
 {{ page.step_table("disturbance", "disturbance", ["disturbance", "speed / airspeed", "speed [m/s]", "mean |range − R| [m]", "max |range − R| [m]"], 4) }}
 {{ page.command("disturbance") }}

@@ -162,8 +162,7 @@ def _step_animation(ctx: Context, rec: dict) -> AnimationNumbers:
 
 _FLIGHTS = """
 {% set a, b = r.figure2, r.figure3 %}
-<section id="flights"><h2>Figures 2 and 3: the paper's observer{% if a or b %} with {% for x in [a, b] if x %}α =
-{{ x.alpha | fmt }}{{ " and " if not loop.last }}{% endfor %}{% endif %}</h2>
+<section id="flights"><h2>Figures 2 and 3: the paper's observer{% if a or b %} with {% for x in [a, b] if x %}α = {{ x.alpha | fmt }}{{ " and " if not loop.last }}{% endfor %}{% endif %}</h2>
 {% for name in ("figure2", "figure3") %}
 {{ page.status_note(name) }}
 {% set s = page.step(name) %}
@@ -174,20 +173,8 @@ _FLIGHTS = """
 {% endif %}
 {% endfor %}
 {% if a and b %}
-{% macro band(x) %}{% if x.settle_time_s is not none %}reached after {{ x.settle_time_s | duration }}{% else %}not
-reached{% endif %}{% endmacro %}
-<p>As in the paper's Figures 2 and 3, the drone starts far from the target, knows only the range, and the observer
-(eq. 8) recovers the reduced state while the law of [3] steers on the estimate. With α = {{ a.alpha | fmt }} the
-observer error stays below {{ a.observer_error_threshold | fmt }} (normalised) after
-{{ a.observer_error_below_threshold_after_s | duration }}; with α = {{ b.alpha | fmt }} after
-{{ b.observer_error_below_threshold_after_s | duration }}. In both flights the drone closes in on the loiter circle
-of radius {{ a.loiter_radius_m | fmt }} m, but slowly: it stays within {{ a.coarse_tolerance | pct }} of R after
-{{ a.settle_time_10pct_s | duration }} (α = {{ a.alpha | fmt }}) and {{ b.settle_time_10pct_s | duration }} (α =
-{{ b.alpha | fmt }}), while the {{ a.tolerance | pct }} band is {{ band(a) }} (α = {{ a.alpha | fmt }}, horizon
-{{ a.horizon_s | fmt }} s) and {{ band(b) }} (α = {{ b.alpha | fmt }}, horizon {{ b.horizon_s | fmt }} s). The final
-distance to the circle is {{ a.final_radius_error_m | fmt(3) }} m (α = {{ a.alpha | fmt }}) and
-{{ b.final_radius_error_m | fmt(3) }} m (α = {{ b.alpha | fmt }}). The slowness is the law of [3], not the observer:
-the observer error has long decayed when the drone is still off the circle (see the linearisation below).</p>
+{% macro band(x) %}{% if x.settle_time_s is not none %}reached after {{ x.settle_time_s | duration }}{% else %}not reached{% endif %}{% endmacro %}
+<p>As in the paper's Figures 2 and 3, the drone starts far from the target, knows only the range, and the observer (eq. 8) recovers the reduced state while the law of [3] steers on the estimate. With α = {{ a.alpha | fmt }} the observer error stays below {{ a.observer_error_threshold | fmt }} (normalised) after {{ a.observer_error_below_threshold_after_s | duration }}; with α = {{ b.alpha | fmt }} after {{ b.observer_error_below_threshold_after_s | duration }}. In both flights the drone closes in on the loiter circle of radius {{ a.loiter_radius_m | fmt }} m, but slowly: it stays within {{ a.coarse_tolerance | pct }} of R after {{ a.settle_time_10pct_s | duration }} (α = {{ a.alpha | fmt }}) and {{ b.settle_time_10pct_s | duration }} (α = {{ b.alpha | fmt }}), while the {{ a.tolerance | pct }} band is {{ band(a) }} (α = {{ a.alpha | fmt }}, horizon {{ a.horizon_s | fmt }} s) and {{ band(b) }} (α = {{ b.alpha | fmt }}, horizon {{ b.horizon_s | fmt }} s). The final distance to the circle is {{ a.final_radius_error_m | fmt(3) }} m (α = {{ a.alpha | fmt }}) and {{ b.final_radius_error_m | fmt(3) }} m (α = {{ b.alpha | fmt }}). The slowness is the law of [3], not the observer: the observer error has long decayed when the drone is still off the circle (see the linearisation below).</p>
 {% endif %}
 {% set rows = [] %}
 {% for name in ("figure2", "figure3", "figure4") if r[name] %}
@@ -209,15 +196,7 @@ _MOVING = """
 {% set s = page.step("figure4") %}
 {{ page.img(page.output("figure4", ".png"), s.title) }}
 {% set f2 = r.figure2 %}
-<p>The target moves at {{ n.target_speed_m_per_s | fmt(3) }} m/s ({{ n.target_speed_fraction | pct }} of the
-airspeed) while the observer keeps the paper's fixed-target model. The drone follows the target but settles on a
-biased, drifting orbit: the steady |range − R| over the last {{ n.steady_revolutions | fmt }} revolutions is
-<b>{{ n.steady_mean_abs_radius_error_m | fmt(3) }} m</b> on average (max
-{{ n.steady_max_abs_radius_error_m | fmt(3) }} m){% if f2 %}, against
-{{ f2.steady_mean_abs_radius_error_m | fmt(3) }} m for the fixed target of Figure 2 (α = {{ f2.alpha | fmt }},
-horizon {{ f2.horizon_s | fmt }} s){% endif %}, and the estimate of the reduced state stays off (final |ẑ − z| =
-{{ n.final_err_norm | fmt(3) }}). The paper shows this run qualitatively; the bias is the price of the fixed-target
-model, and the curve below shows how it grows with the speed of the target or of the wind.</p>
+<p>The target moves at {{ n.target_speed_m_per_s | fmt(3) }} m/s ({{ n.target_speed_fraction | pct }} of the airspeed) while the observer keeps the paper's fixed-target model. The drone follows the target but settles on a biased, drifting orbit: the steady |range − R| over the last {{ n.steady_revolutions | fmt }} revolutions is <b>{{ n.steady_mean_abs_radius_error_m | fmt(3) }} m</b> on average (max {{ n.steady_max_abs_radius_error_m | fmt(3) }} m){% if f2 %}, against {{ f2.steady_mean_abs_radius_error_m | fmt(3) }} m for the fixed target of Figure 2 (α = {{ f2.alpha | fmt }}, horizon {{ f2.horizon_s | fmt }} s){% endif %}, and the estimate of the reduced state stays off (final |ẑ − z| = {{ n.final_err_norm | fmt(3) }}). The paper shows this run qualitatively; the bias is the price of the fixed-target model, and the curve below shows how it grows with the speed of the target or of the wind.</p>
 {{ page.command("figure4") }}
 {% endif %}
 {{ page.status_note("animation") }}
@@ -226,8 +205,7 @@ model, and the curve below shows how it grows with the speed of the target or of
 {% if gif %}
 <h3>Animation</h3>
 {{ page.img(gif, "animation of the Figure 4 flight", "anim") }}
-<p>{{ r.animation.frames | fmt }} frames. Orange circle: the drone position implied by the estimate (ẑ2, ẑ3) and the
-true heading; right: the reduced plane following the trail.</p>
+<p>{{ r.animation.frames | fmt }} frames. Orange circle: the drone position implied by the estimate (ẑ2, ẑ3) and the true heading; right: the reduced plane following the trail.</p>
 {% endif %}
 {{ page.command("animation") }}
 {% endif %}
@@ -236,16 +214,12 @@ true heading; right: the reduced plane following the trail.</p>
 
 _CLAIM_FIG2 = """
 {% set n = r.figure2 %}
-{% if n %}<a href="#flights">Figure 2</a> (α = {{ n.alpha | fmt }}): {{ n.final_radius_error_m | fmt(3) }} m off the
-circle after {{ n.horizon_s | fmt }} s; within {{ n.coarse_tolerance | pct }} of R after
-{{ n.settle_time_10pct_s | duration }}.{% endif %}
+{% if n %}<a href="#flights">Figure 2</a> (α = {{ n.alpha | fmt }}): {{ n.final_radius_error_m | fmt(3) }} m off the circle after {{ n.horizon_s | fmt }} s; within {{ n.coarse_tolerance | pct }} of R after {{ n.settle_time_10pct_s | duration }}.{% endif %}
 """
 
 _CLAIM_FIG4 = """
 {% set n = r.figure4 %}
-{% if n %}<a href="#moving">Figure 4, moving target</a>: a steady bias of
-{{ n.steady_mean_abs_radius_error_m | fmt(3) }} m (mean |range − R|) at {{ n.target_speed_fraction | pct }} of the
-airspeed.{% endif %}
+{% if n %}<a href="#moving">Figure 4, moving target</a>: a steady bias of {{ n.steady_mean_abs_radius_error_m | fmt(3) }} m (mean |range − R|) at {{ n.target_speed_fraction | pct }} of the airspeed.{% endif %}
 """
 
 

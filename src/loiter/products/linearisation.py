@@ -89,17 +89,7 @@ _SECTION = """
 {% set best = al[er.index(er | max)] if er else none %}
 {% set interior = er and best not in [al | min, al | max] %}
 {% set same = (cd | unique | list | length) == 1 %}
-<p>Linearising the coupled loop (truth of eq. 4, estimate of eq. 8) at the target point P* for α = {{ al | fmt }}:
-the observer-error block is Hurwitz for every α (slowest decay rate from {{ (er | min if er else none) | fmt(3) }}
-to {{ (er | max if er else none) | fmt(3) }} per R/v{% if interior %}, fastest at α = {{ best | fmt }}: a larger
-gain does not make the error decay faster near P*{% endif %}), but {% if same and cd %}every α leaves
-{{ cd[0] | fmt }}{% else %}between {{ (cd | min if cd else none) | fmt }} and
-{{ (cd | max if cd else none) | fmt }}{% endif %} eigenvalues on the imaginary axis: the state-feedback block
-{% if fb is not none and fb < 1e-9 %}has no decay at all (rate {{ fb | fmt(3) }}). {% else %}decays at a rate of at
-most {{ fb | fmt(3) }}. {% endif %}{% if n.min_centre_dim > 0 %}A centre manifold therefore governs the convergence:
-it is slower than any exponential (the flights above), whatever the observer gain — the price of a law that is flat
-at the target.{% else %}No eigenvalue lies on the imaginary axis: the convergence is exponential near
-P*.{% endif %}</p>
+<p>Linearising the coupled loop (truth of eq. 4, estimate of eq. 8) at the target point P* for α = {{ al | fmt }}: the observer-error block is Hurwitz for every α (slowest decay rate from {{ (er | min if er else none) | fmt(3) }} to {{ (er | max if er else none) | fmt(3) }} per R/v{% if interior %}, fastest at α = {{ best | fmt }}: a larger gain does not make the error decay faster near P*{% endif %}), but {% if same and cd %}every α leaves {{ cd[0] | fmt }}{% else %}between {{ (cd | min if cd else none) | fmt }} and {{ (cd | max if cd else none) | fmt }}{% endif %} eigenvalues on the imaginary axis: the state-feedback block {% if fb is not none and fb < 1e-9 %}has no decay at all (rate {{ fb | fmt(3) }}). {% else %}decays at a rate of at most {{ fb | fmt(3) }}. {% endif %}{% if n.min_centre_dim > 0 %}A centre manifold therefore governs the convergence: it is slower than any exponential (the flights above), whatever the observer gain — the price of a law that is flat at the target.{% else %}No eigenvalue lies on the imaginary axis: the convergence is exponential near P*.{% endif %}</p>
 {{ page.step_table("linearize", "linearize", ["α", "error decay rate", "feedback decay rate", "centre dimension", "eigenvalues"], 4) }}
 {{ page.command("linearize") }}
 {% endif %}
@@ -108,10 +98,7 @@ P*.{% endif %}</p>
 
 _CLAIM = """
 {% set n = r.linearize %}
-{% if n %}{% if (n.min_centre_dim or 0) > 0 %}<a href="#linearize">The law of [3] converges slowly</a>: at least
-{{ n.min_centre_dim | fmt }} eigenvalues on the imaginary axis at P* for every α tested (a centre
-manifold).{% else %}<a href="#linearize">Linearisation at P*</a>: no eigenvalue on the imaginary
-axis.{% endif %}{% endif %}
+{% if n %}{% if (n.min_centre_dim or 0) > 0 %}<a href="#linearize">The law of [3] converges slowly</a>: at least {{ n.min_centre_dim | fmt }} eigenvalues on the imaginary axis at P* for every α tested (a centre manifold).{% else %}<a href="#linearize">Linearisation at P*</a>: no eigenvalue on the imaginary axis.{% endif %}{% endif %}
 """
 
 

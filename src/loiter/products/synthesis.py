@@ -122,12 +122,7 @@ _SECTION = """
 {% if n %}
 {% set s1 = page.step("figure1") %}
 {{ page.img(page.output("figure1", ".png"), "Figure 1: time-optimal synthesis of the reduced system") }}
-<p>The paper draws the time-optimal synthesis to the loiter point of the reduced system (eq. 4) in Figure 1 without
-formulas. Here it is computed in closed form (regions by the optimal control word, switching curves, cut loci, the
-barrier across which the minimum time jumps) and checked against an independent minimisation of the Dubins distance
-over the merge point: on <b>{{ n.dubins_points | fmt }}</b> random points of [{{ s1.params.check_box[0] | fmt }},
-{{ s1.params.check_box[1] | fmt }}]² the two agree to max |ΔT| = <b>{{ n.dubins_max_abs_dT | fmt(3) }}</b>
-R/v{{ ", i.e. to rounding error" if (n.dubins_max_abs_dT if n.dubins_max_abs_dT is not none else 1.0) < 1e-9 else ": they disagree somewhere, the synthesis needs a look" }}.</p>
+<p>The paper draws the time-optimal synthesis to the loiter point of the reduced system (eq. 4) in Figure 1 without formulas. Here it is computed in closed form (regions by the optimal control word, switching curves, cut loci, the barrier across which the minimum time jumps) and checked against an independent minimisation of the Dubins distance over the merge point: on <b>{{ n.dubins_points | fmt }}</b> random points of [{{ s1.params.check_box[0] | fmt }}, {{ s1.params.check_box[1] | fmt }}]² the two agree to max |ΔT| = <b>{{ n.dubins_max_abs_dT | fmt(3) }}</b> R/v{{ ", i.e. to rounding error" if (n.dubins_max_abs_dT if n.dubins_max_abs_dT is not none else 1.0) < 1e-9 else ": they disagree somewhere, the synthesis needs a look" }}.</p>
 {{ page.command("figure1") }}
 {% endif %}
 <h3>HJB check</h3>
@@ -136,14 +131,7 @@ R/v{{ ", i.e. to rounding error" if (n.dubins_max_abs_dT if n.dubins_max_abs_dT 
 {% if h %}
 {% set om, order = h.observed_order_mean, h.scheme_order %}
 {% set agree = om is not none and order is not none and (om - order) | abs <= 0.25 * order %}
-<p>A second, independent check solves the Hamilton–Jacobi–Bellman equation of the minimum time on polar grids with a
-semi-Lagrangian scheme of order {{ order | fmt }}, from the dynamics only. The area-weighted mean error against the
-closed form falls from {{ h.coarsest_mean_error | fmt(3) }} to {{ h.finest_mean_error | fmt(3) }} at n =
-{{ h.finest_n | fmt }}; its observed order on the finest refinement is <b>{{ om | fmt(3) }}</b>{% if agree %}, the
-order of the scheme: the HJB solutions converge to the closed form.{% else %}, not the order {{ order | fmt }} of
-the scheme: a discrepancy to look into.{% endif %} The maximum error converges irregularly (observed order
-{{ h.observed_order_max | fmt(3) }}): it sits next to the cut loci, where the minimum time has a kink that
-interpolation smears.</p>
+<p>A second, independent check solves the Hamilton–Jacobi–Bellman equation of the minimum time on polar grids with a semi-Lagrangian scheme of order {{ order | fmt }}, from the dynamics only. The area-weighted mean error against the closed form falls from {{ h.coarsest_mean_error | fmt(3) }} to {{ h.finest_mean_error | fmt(3) }} at n = {{ h.finest_n | fmt }}; its observed order on the finest refinement is <b>{{ om | fmt(3) }}</b>{% if agree %}, the order of the scheme: the HJB solutions converge to the closed form.{% else %}, not the order {{ order | fmt }} of the scheme: a discrepancy to look into.{% endif %} The maximum error converges irregularly (observed order {{ h.observed_order_max | fmt(3) }}): it sits next to the cut loci, where the minimum time has a kink that interpolation smears.</p>
 {{ page.step_table("hjb", "hjb", ["n", "nodes", "sweeps", "time [s]", "mean |T_hjb − T|", "max |T_hjb − T|", "order (mean)", "order (max)"], 3) }}
 {{ page.command("hjb") }}
 {% endif %}
@@ -152,9 +140,7 @@ interpolation smears.</p>
 
 _CLAIM = """
 {% if r.figure1 %}
-<a href="#synthesis">Figure 1, time-optimal synthesis</a>: closed form = Dubins minimisation to
-{{ r.figure1.dubins_max_abs_dT | fmt(3) }} R/v{% if r.hjb %}; HJB mean error converges with observed order
-{{ r.hjb.observed_order_mean | fmt(3) }}{% endif %}{{ page.size_tag("figure1") }}.
+<a href="#synthesis">Figure 1, time-optimal synthesis</a>: closed form = Dubins minimisation to {{ r.figure1.dubins_max_abs_dT | fmt(3) }} R/v{% if r.hjb %}; HJB mean error converges with observed order {{ r.hjb.observed_order_mean | fmt(3) }}{% endif %}{{ page.size_tag("figure1") }}.
 {% endif %}
 """
 
