@@ -32,9 +32,12 @@ def command(scenario, alphas, out, force):
     """
     guard = OutDir(out, force=force) if out is not None else None
     sc = load_scenario_arg(scenario)
-    from ..analysis.linearize import linearize as run
+    import contextlib
 
-    ds = run(sc, alphas) if alphas else run(sc)
+    from ..products.linearisation import linearisation
+
+    with guard if guard is not None else contextlib.nullcontext():
+        ds, paths = linearisation(sc, alphas, out if guard is not None else None)
     click.echo(f"linearisation at P* of law {ds.attrs['guidance']!r} ({ds.attrs['direction']}), observer "
                f"{ds.attrs['observer']!r}; rates in 1/(R/v); states {', '.join(map(str, ds.row.values))}")
     click.echo(f"{'alpha':>8}  {'error rate':>10}  {'feedback rate':>13}  centre  eigenvalues")
@@ -55,10 +58,5 @@ def command(scenario, alphas, out, force):
         if bool((abs(ds.command) >= ds.turn_limit).any()):
             click.echo("  the command at P* is the turn limit, where the saturation cuts the law (loiter radius = "
                        "minimum turn radius); a larger guidance.radius leaves the law room")
-    if guard is not None:
-        from ..results import write_netcdf
-
-        with guard:
-            ds2 = ds.assign(eigenvalues_real=ds.eigenvalues.real,
-                            eigenvalues_imag=ds.eigenvalues.imag).drop_vars("eigenvalues")
-            wrote(write_netcdf(ds2, out / "linearize.nc"))
+    if paths:
+        wrote(*paths)
