@@ -95,39 +95,45 @@ def fly(sc, i: int = 0, aircraft=None) -> dict:
     n_total = (n_rec - 1) * k_r
     pos, head = sc.initial.arrays()
     x0, y0 = pos[i]
-    st = ac.reset(north=float(y0), east=float(x0), altitude=veh.flight_altitude, heading=math.pi / 2 - float(head[i]),
-                  airspeed=veh.speed, wind_north=sc.wind.velocity[1], wind_east=sc.wind.velocity[0],
-                  turbulence=sc.wind.turbulence, turbulence_model=sc.wind.turbulence_model, seed=_seed(sc, i))
+    ac.reset(north=float(y0), east=float(x0), altitude=veh.flight_altitude, heading=math.pi / 2 - float(head[i]),
+             airspeed=veh.speed, wind_north=sc.wind.velocity[1], wind_east=sc.wind.velocity[0],
+             turbulence=sc.wind.turbulence, turbulence_model=sc.wind.turbulence_model, seed=_seed(sc, i))
     ctl = Controller(sc)
     sp = pre.sp[0]
     tk, tp = pre.tk, pre.tp[0]
     h_cfg = sc.sensor.altitude / L  # the altitude the sensor's slant conversion assumes
+    slant = sc.sensor.kind == "slant_range"
     fixed = tk == targets.FIXED
     x_fixed, y_fixed = (float(v) for v in targets.target_state(tk, tp, 0.0)[:2])
     lat = sc.sensor.latency
     ring = [0.0] * (lat + 1)
     ring_ok = [False] * (lat + 1)
-    seed = np.uint64(sc.run.seed)
-    rec = np.full((n_rec, engine.N_REC), np.nan)
-    extra = np.full((len(EXTRA), n_rec), np.nan)
+    seed, run_id = np.uint64(sc.run.seed), np.int64(i)
     div2 = float(sc.run.divergence_radius) ** 2
+    L2, two_pi, half_pi = L**2, 2 * math.pi, math.pi / 2
+    # the recording, row by row as tuples (one array at the end: cheaper than a row write per sample)
+    rows: list[tuple] = []
+    xrows: list[tuple] = []
+    blank = False  # the last row is non-finite: recorded as NaN
     dropped = outliers = 0
     bank = 0.0
     cmd = None
     theta_prev = None
     k_tick = 0
+    read, advance, update, sample = ac.read, ac.advance, ctl.update, sensor.sample
+    # st: (t, north, east, altitude, roll, pitch, heading, airspeed, turn_rate), as AircraftState
+    _, north, east, alt, roll, pitch, heading, airspeed, psidot = read()
     for j in range(0, n_total + 1, chunk):
         t = j * h
-        t_n = t / T
-        xT, yT = (x_fixed, y_fixed) if fixed else targets.target_state(tk, tp, t_n)[:2]
-        px, py = st.east / L - xT, st.north / L - yT
+        xT, yT = (x_fixed, y_fixed) if fixed else targets.target_state(tk, tp, t / T)[:2]
+        px, py = east / L - xT, north / L - yT
         rho2 = px * px + py * py
         if j % k_s == 0:  # a sensor instant: sample, deliver (after the latency), command
-            alt_n = st.altitude / L
+            alt_n = alt / L
             # the engine's sensor model on the true geometry: for a slant range the true slant is
             # sqrt(rho2 + alt^2), which sample() forms as sqrt(rho2_eff + h_cfg^2)
-            rho2_eff = rho2 + alt_n * alt_n - h_cfg * h_cfg if sc.sensor.kind == "slant_range" else rho2
-            s, arrived, outlier = sensor.sample(sp, rho2_eff, seed, np.int64(i), np.int64(k_tick))
+            rho2_eff = rho2 + alt_n * alt_n - h_cfg * h_cfg if slant else rho2
+            s, arrived, outlier = sample(sp, rho2_eff, seed, run_id, np.int64(k_tick))
             ring[k_tick % (lat + 1)] = s
             ring_ok[k_tick % (lat + 1)] = arrived
             dropped += not arrived
@@ -135,14 +141,13 @@ def fly(sc, i: int = 0, aircraft=None) -> dict:
             m = None
             if k_tick >= lat and ring_ok[(k_tick - lat) % (lat + 1)]:
                 m = _range_m(sc.sensor.kind, ring[(k_tick - lat) % (lat + 1)], h_cfg) * L
-            cmd = ctl.update(t, m, turn_rate_measured=-st.turn_rate)
+            cmd = update(t, m, turn_rate_measured=-psidot)
             bank = -cmd.bank
             k_tick += 1
         if j % k_r == 0:
-            r = j // k_r
-            theta = math.pi / 2 - st.heading
+            theta = half_pi - heading
             if theta_prev is not None:  # unwrap: the engine integrates θ continuously
-                theta += 2 * math.pi * round((theta_prev - theta) / (2 * math.pi))
+                theta += two_pi * round((theta_prev - theta) / two_pi)
             theta_prev = theta
             # the estimate at t: the command's when it was computed now, else the controller's state
             if cmd.t == t:
@@ -150,20 +155,26 @@ def fly(sc, i: int = 0, aircraft=None) -> dict:
             else:
                 state = ctl.state
                 z1, z2, z3 = state.estimate_range_sq, state.estimate_xt, state.estimate_yt
-            rec[r] = (st.east / L, st.north / L, theta, -st.turn_rate / rate_n, xT, yT, z1 / L**2, z2 / L, z3 / L,
-                      cmd.turn_rate_law / rate_n if cmd.valid else 0.0, ctl._s_held, math.cos(theta),
-                      math.sin(theta))
-            extra[:, r] = (st.roll, st.pitch, st.altitude, st.airspeed, bank)
-            finite = all(math.isfinite(v) for v in (st.north, st.east, st.altitude, st.roll))
-            if not finite or st.altitude < MIN_ALTITUDE:
-                if not finite:
-                    rec[r] = np.nan
+            rows.append((east / L, north / L, theta, -psidot / rate_n, xT, yT, z1 / L2, z2 / L, z3 / L,
+                         cmd.turn_rate_law / rate_n if cmd.valid else 0.0, ctl._s_held, math.cos(theta),
+                         math.sin(theta)))
+            xrows.append((roll, pitch, alt, airspeed, bank))
+            # a sum of finite values is finite (short of overflow, which is a divergence anyway)
+            finite = math.isfinite(north + east + alt + roll)
+            if not finite or alt < MIN_ALTITUDE:
+                blank = not finite
                 break
             if rho2 > div2:
                 break
         if j < n_total:
-            ac.advance(bank, chunk)
-            st = ac.state
+            advance(bank, chunk)
+            _, north, east, alt, roll, pitch, heading, airspeed, psidot = read()
+    rec = np.full((n_rec, engine.N_REC), np.nan)
+    extra = np.full((len(EXTRA), n_rec), np.nan)
+    rec[:len(rows)] = rows
+    extra[:, :len(xrows)] = np.array(xrows).T
+    if blank:
+        rec[len(rows) - 1] = np.nan
     return {"rec": rec, "extra": extra, "dropped": dropped, "outliers": outliers}
 
 

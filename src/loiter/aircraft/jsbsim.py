@@ -275,15 +275,18 @@ class JSBSimAircraft:
             run()
         self._i_roll, self._i_alt, self._i_speed = i_roll, i_alt, i_speed
 
+    def read(self) -> tuple[float, float, float, float, float, float, float, float, float]:
+        """The state after the last step as a plain tuple, in :class:`AircraftState`'s field order
+        (what the flight loop reads at every sample: no object is built)."""
+        g = self._get
+        north, east = _north_east(g["lat"](), g["lon"]())
+        return (g["t"]() - self._t0, north, east, g["h"]() * FT, g["phi"](), g["theta"](),
+                g["psi"]() % (2 * math.pi), g["vt"]() * FT, g["psidot"]())
+
     @property
     def state(self) -> AircraftState:
-        P = self._p
-        north, east = _north_east(P["lat"].get_double_value(), P["lon"].get_double_value())
-        return AircraftState(
-            t=P["t"].get_double_value() - self._t0, north=north, east=east, altitude=P["h"].get_double_value() * FT,
-            roll=P["phi"].get_double_value(), pitch=P["theta"].get_double_value(),
-            heading=P["psi"].get_double_value() % (2 * math.pi), airspeed=P["vt"].get_double_value() * FT,
-            turn_rate=P["psidot"].get_double_value())
+        """The state after the last step (:meth:`read` as an :class:`AircraftState`)."""
+        return AircraftState(*self.read())
 
 
 def bank_steps(aircraft: str, speed: float, altitude: float = 300.0, steps_deg=(10.0, 25.0, -10.0, -25.0, 0.0),
