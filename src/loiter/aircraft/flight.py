@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 
 import numpy as np
 
@@ -197,18 +198,25 @@ def simulate_aircraft(sc, workers: int | None = None):
     """Fly every start of ``sc`` (``vehicle.model = "jsbsim"``) and return the result dataset (the
     schema of :func:`loiter.simulate`, plus :data:`EXTRA`). Several starts run in a process pool of
     ``workers`` processes (default: one per CPU)."""
-    from ..results import build_dataset
-    from ..simulate import Prepared
-
-    pre = Prepared(sc, aircraft=True)
     n = sc.n_runs
     workers = min(n, workers or os.cpu_count() or 1)
     if n == 1 or workers == 1:
         out = [fly(sc, i) for i in range(n)]
     else:
         data = sc.to_dict()
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        # spawned, not forked: the parent may already run numba's OpenMP threads (forking then aborts)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
             out = list(pool.map(_fly_job, [(data, i) for i in range(n)]))
+    return flights_dataset(sc, out)
+
+
+def flights_dataset(sc, out: list[dict]):
+    """The result dataset of the flights ``out`` (:func:`fly`'s outputs, one per run, in run order)
+    of scenario ``sc``: the kinematic schema, its metrics from the recording, plus :data:`EXTRA`."""
+    from ..results import build_dataset
+    from ..simulate import Prepared
+
+    pre = Prepared(sc, aircraft=True)
     rec = np.stack([o["rec"] for o in out])
     met, status = metrics.from_recording(rec, pre)
     met[:, engine.MET_FIELDS.index("dropped")] = [o["dropped"] for o in out]

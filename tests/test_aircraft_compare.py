@@ -1,0 +1,196 @@
+"""The 6-DOF comparison (loiter.aircraft.compare, `loiter compare --vehicle jsbsim`): the cells and
+their starts, both models flown from the same starts and noise, the pool, the resume, the renderers,
+the refusals; and (slow) the numbers docs/compare.md quotes."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from loiter import ConfigError, simulate
+from loiter.aircraft import compare as c6
+from loiter.aircraft.flight import flights_dataset, fly
+from loiter.cli import main
+
+TINY = """
+name = "tiny-6dof"
+seed = 5
+tolerance = 0.05
+capture_tolerance = 0.2
+radius = "300 m"
+[modes.full]
+starts = 2
+[modes.quick]
+starts = 1
+[base.vehicle]
+model = "jsbsim"
+aircraft = "J3Cub"
+speed = "27 m/s"
+bank_limit = "25 deg"
+altitude = "150 m"
+[base.sensor]
+kind = "slant_range"
+altitude = "150 m"
+rate = "10 Hz"
+noise_std = 2.0
+[base.run]
+horizon = "240 s"
+dt = "0.025 s"
+stride = 4
+[starts.near]
+range = [2.0, 3.0]
+[observers]
+luenberger = { kind = "luenberger", alpha = 3.0 }
+differentiator = { kind = "differentiator" }
+[laws]
+fast = { observers = ["luenberger"] }
+tangent = { observers = ["differentiator"] }
+[[scenarios]]
+name = "calm"
+starts = "near"
+"""
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    d = tmp_path_factory.mktemp("c6")
+    suite = d / "tiny.toml"
+    suite.write_text(TINY)
+    out = d / "out"
+    ds = c6.compare_6dof(suite, workers=2, out_dir=out)
+    return suite, out, ds
+
+
+def test_the_dataset_holds_both_models_for_every_cell_and_start(tiny):
+    _, _, ds = tiny
+    assert dict(ds.sizes) == {"cell": 2, "model": 2, "run": 2, "track_time": 241}
+    assert list(ds.model.values) == ["dubins", "jsbsim"]
+    assert list(ds.law.values) == ["fast", "tangent"] and list(ds.observer.values) == ["luenberger", "differentiator"]
+    for f in ("status", "steady_mean_error", "steady_max_error", "u_rms_ratio", "settle_time"):
+        assert ds[f].dims == ("cell", "model", "run")
+    assert np.isfinite(ds.steady_mean_error.values).all()
+    assert np.isfinite(ds.aircraft_roll_error_rms.values).all() and np.isfinite(ds.aircraft_altitude_error_max).all()
+    # summaries are the runs' medians; the ratio is aircraft / Dubins
+    med = np.median(ds.steady_mean_error.values, axis=2)
+    assert np.allclose(ds.summary_steady_mean_error.values, med)
+    assert np.allclose(ds.error_ratio.values, med[:, 1] / med[:, 0])
+
+
+def test_both_models_fly_the_cells_scenario_from_the_same_starts_and_noise(tiny):
+    """Each column is the flight of the cell's own scenario: the Dubins one is simulate() of its twin
+    (no airframe), the aircraft's is fly() of start i; both start where the suite put them."""
+    suite, _, ds = tiny
+    cells, _ = c6._cells(suite, 2)
+    sc = cells[1]["sc"]
+    dub = simulate(c6.dubins_twin(sc))
+    assert dub.attrs["integrator"] != "jsbsim" and sc.vehicle.model == "jsbsim"
+    assert np.array_equal(ds.steady_mean_error.values[1, 0], dub.steady_mean_abs_radius_error.values)
+    i = 1
+    pos, head = sc.initial.arrays()
+    one = sc.replace(**{"initial.position": [[float(pos[i][0]), float(pos[i][1])]],
+                        "initial.heading": [f"{float(head[i])} rad"]})
+    air = flights_dataset(one, [fly(sc, i)])
+    assert ds.steady_mean_error.values[1, 1, i] == float(air.steady_mean_abs_radius_error[0])
+    # the same starts on both models; the first run's tracks start there
+    assert ds.track_x.values[1, 0, 0] == pytest.approx(pos[0][0], abs=1e-6)
+    assert ds.track_x.values[1, 1, 0] == pytest.approx(pos[0][0], abs=1e-3)
+    assert ds.track_y.values[1, 1, 0] == pytest.approx(pos[0][1], abs=1e-3)
+    # the range noise of run i is the same draw on both models: the squared ranges the two observers
+    # got at t = 0 differ only by the aircraft's altitude (150 m both, trimmed) -> equal to 1e-9
+    assert dub.s.values[i, 0] == pytest.approx(air.s.values[0, 0], rel=1e-9)
+
+
+def test_a_rerun_into_the_same_folder_flies_nothing_and_gives_the_same_dataset(tiny, monkeypatch):
+    suite, out, ds = tiny
+    parts = sorted(p.name for p in (out / "parts").iterdir())
+    assert len(parts) == 2 * (1 + 2)  # per cell: the Dubins batch and two aircraft flights
+    assert json.loads((out / c6.MANIFEST).read_text())["mode"] == "full"
+
+    def boom(job):
+        raise AssertionError(f"flew {job[:3]} again")
+
+    monkeypatch.setattr(c6, "_job", boom)
+    again = c6.compare_6dof(suite, workers=1, out_dir=out)
+    for name in ("steady_mean_error", "status", "track_x", "summary_failed"):
+        assert np.array_equal(again[name].values, ds[name].values, equal_nan=True), name
+
+
+def test_a_partial_run_resumes_and_a_folder_of_another_mode_is_refused(tiny, tmp_path):
+    suite, out, ds = tiny
+    part = tmp_path / "part"
+    part.mkdir()
+    (part / "parts").mkdir()
+    for name in ("c000-dubins.json", "c000-jsbsim-r000.json"):
+        (part / "parts" / name).write_text((out / "parts" / name).read_text())
+    (part / c6.MANIFEST).write_text((out / c6.MANIFEST).read_text())
+    done = c6.compare_6dof(suite, workers=1, out_dir=part)
+    assert np.array_equal(done.steady_mean_error.values, ds.steady_mean_error.values)
+    with pytest.raises(ConfigError, match="holds a 6-DOF comparison of another mode"):
+        c6.compare_6dof(suite, quick=True, workers=1, out_dir=part)
+
+
+def test_the_renderers_give_a_table_per_scenario_and_a_figure(tiny, tmp_path):
+    _, _, ds = tiny
+    md = c6.render_markdown(ds)
+    assert "### calm" in md and "| fast | luenberger |" in md and "| tangent | differentiator |" in md
+    row = next(line for line in md.splitlines() if line.startswith("| fast |"))
+    assert len(row.split("|")) - 2 == 13
+    paths = c6.write_outputs(ds, tmp_path / "w")
+    assert [p.name for p in paths] == ["compare-6dof.nc", "compare-6dof.csv", "compare-6dof.md", "compare-6dof.png"]
+    assert all(p.stat().st_size > 0 for p in paths)
+    assert len(c6.to_dataframe(ds)) == 4
+
+
+def test_the_cli_flies_a_6dof_suite_resumes_into_its_folder_and_refuses_a_mismatch(tiny, tmp_path):
+    suite, _, _ = tiny
+    out = tmp_path / "cli"
+    res = CliRunner().invoke(main, ["compare", str(suite), "--quick", "--out", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    assert "### calm" in res.output and (out / "compare-6dof.png").is_file()
+    res = CliRunner().invoke(main, ["compare", str(suite), "--vehicle", "jsbsim", "--quick", "--out", str(out), "-q"])
+    assert res.exit_code == 0, res.output  # the folder is this comparison's: a resume, no --force
+    res = CliRunner().invoke(main, ["compare", str(suite), "--vehicle", "dubins", "--out", str(tmp_path / "d")])
+    assert res.exit_code == 2 and "--vehicle dubins: the suite" in res.output
+    res = CliRunner().invoke(main, ["compare", "--vehicle", "jsbsim", "--out", str(tmp_path / "e"),
+                                    str(Path(c6.__file__).parents[1] / "suites" / "compare.toml")])
+    assert res.exit_code == 2 and "error: base.vehicle.model: the 6-DOF comparison needs" in res.output
+    assert "Traceback" not in res.output
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda t: t.replace('starts = "near"\n', 'starts = "near"\nwind_speed = 0.1\n'), "scenarios.0.wind_speed"),
+    (lambda t: t.replace('tangent = { observers = ["differentiator"] }',
+                         'l1 = { observers = ["differentiator"] }'), "guidance.law = 'l1' reads the true position"),
+])
+def test_suites_the_aircraft_cannot_fly_are_refused_in_one_line(tmp_path, edit, words):
+    p = tmp_path / "bad.toml"
+    p.write_text(edit(TINY))
+    with pytest.raises(ConfigError) as exc:
+        c6.compare_6dof(p, workers=1)
+    assert words in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_the_shipped_suite_builds_its_cells_on_the_brief_s_case():
+    cells, suite = c6._cells(c6.default_suite_path(), suite_n := 4)
+    pairs = {(c["law"], c["observer"]) for c in cells}
+    assert ("smooth", "luenberger_a30") in pairs and ("fast", "luenberger") in pairs
+    for law in ("sliding_mode", "tangent", "pd_like"):
+        assert (law, "differentiator") in pairs
+    for law in ("smooth", "fast", "sliding_mode", "tangent", "pd_like"):
+        assert (law, "kalman_like") in pairs and (law, "ekf") in pairs
+    assert len(cells) == 2 * 18
+    wind = [c["sc"] for c in cells if c["scenario"] == "wind-turbulence"]
+    sc = wind[0]
+    assert sc.vehicle.aircraft == "J3Cub" and sc.sensor.rate == 10.0 and sc.sensor.noise_std == 2.0
+    assert sc.target.kind == "fixed" and math.hypot(*sc.wind.velocity) == 5.0 and sc.wind.turbulence == "light"
+    assert c6.dubins_twin(sc).vehicle.model == "dubins" and c6.dubins_twin(sc).wind.turbulence == "none"
+    # every cell of a scenario flies the same starts, 4-8 R away
+    pos = [c["sc"].initial.arrays()[0] for c in cells]
+    assert all(np.array_equal(p, pos[0]) for p in pos) and len(pos[0]) == suite_n
+    r = np.hypot(*np.asarray(pos[0]).T) / suite.radius
+    assert ((r >= 4.0) & (r <= 8.0)).all()
