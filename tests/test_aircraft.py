@@ -149,53 +149,19 @@ def test_the_shipped_jsbsim_scenarios_load_and_round_trip():
 
 
 def test_the_fast_laws_calm_air_error_is_the_airframes_turn_rate_shortfall():
-    """docs/aircraft.md: in calm air, noise-free, the J3Cub turns 0.65 % slower than commanded on the
-    loiter (commanded 1.0002, flown 0.9936 loiter rates) with bank, altitude and airspeed held, and
-    the fast law settles 0.65 % x 300 m = 1.9 m outside the circle; the observer's rho^2 is right."""
-    from loiter.aircraft.compare import RADIUS, turn_rate_bias
+    """docs/aircraft.md: in calm air, noise-free (the first start of suites/compare-6dof.toml's calm
+    scenario), the J3Cub turns 0.68 % slower than commanded on the loiter (commanded 1.0004, flown
+    0.9936 loiter rates) with bank, altitude and airspeed held, and the fast law settles 1.9 m (0.65 %
+    of 300 m) outside the circle; the observer's rho^2 is right."""
+    from loiter.aircraft.compare import turn_rate_bias
 
     b = turn_rate_bias()
-    assert b["commanded"] == pytest.approx(1.0002, abs=2e-4)
+    assert b["commanded"] == pytest.approx(1.0004, abs=2e-4)
     assert b["flown"] == pytest.approx(0.9936, abs=2e-4)
-    assert b["radius_error_m"] == pytest.approx(1.9, abs=0.1)
-    assert b["radius_error_m"] == pytest.approx((b["commanded"] / b["flown"] - 1) * RADIUS, rel=0.1)
+    assert b["radius_error_m"] == pytest.approx(1.94, abs=0.1)
+    assert b["radius_error_m"] == pytest.approx((b["commanded"] / b["flown"] - 1) * b["radius_m"], rel=0.1)
     assert b["rho2_relative_error"] < 2e-5
     assert b["bank_error_deg"] < 0.01 and b["altitude_error_m"] < 0.05 and b["airspeed_error_m_s"] < 0.01
-
-
-#: docs/compare.md, "On a 6-DOF aircraft": (condition, law prefix, model) -> steady mean error [m]
-DOCUMENTED = {
-    ("5 m/s wind, light turbulence", "smooth", "Dubins"): 601.8, ("5 m/s wind, light turbulence", "smooth", "6-DOF J3Cub"): 669.5,
-    ("5 m/s wind, light turbulence", "fast", "Dubins"): 105.6, ("5 m/s wind, light turbulence", "fast", "6-DOF J3Cub"): 105.1,
-    ("5 m/s wind, light turbulence", "sliding_mode", "Dubins"): 19.8,
-    ("5 m/s wind, light turbulence", "sliding_mode", "6-DOF J3Cub"): 32.2,
-    ("5 m/s wind, light turbulence", "tangent", "Dubins"): 18.9, ("5 m/s wind, light turbulence", "tangent", "6-DOF J3Cub"): 20.1,
-    ("5 m/s wind, light turbulence", "pd_like", "Dubins"): 32.6, ("5 m/s wind, light turbulence", "pd_like", "6-DOF J3Cub"): 35.2,
-    ("calm air", "smooth", "Dubins"): 36.2, ("calm air", "smooth", "6-DOF J3Cub"): 32.9,
-    ("calm air", "fast", "Dubins"): 0.2, ("calm air", "fast", "6-DOF J3Cub"): 1.8,
-    ("calm air", "sliding_mode", "Dubins"): 21.6, ("calm air", "sliding_mode", "6-DOF J3Cub"): 33.0,
-    ("calm air", "tangent", "Dubins"): 1.4, ("calm air", "tangent", "6-DOF J3Cub"): 1.5,
-    ("calm air", "pd_like", "Dubins"): 2.0, ("calm air", "pd_like", "6-DOF J3Cub"): 2.0,
-}
-
-
-@pytest.mark.slow
-def test_documented_aircraft_comparison():
-    """The table of docs/compare.md (python -m loiter.aircraft.compare): every law flies every start
-    to the end on both models; the steady errors to 5 % (0.15 m below 3 m: the table's rounding and
-    JSBSim's arithmetic on another machine); the fast law behind the paper's observer within 2x of
-    its Dubins error in the wind."""
-    from loiter.aircraft.compare import run
-
-    rows, _ = run(4)
-    assert len(rows) == len(DOCUMENTED)
-    for r in rows:
-        assert r["flown_to_the_end"] == r["runs"] == 4, r
-        want = DOCUMENTED[(r["condition"], r["law"].split(" + ")[0], r["model"])]
-        assert r["steady_mean_error_m"] == pytest.approx(want, rel=0.05, abs=0.15), r
-    fast = {r["model"]: r["steady_mean_error_m"] for r in rows
-            if r["law"].startswith("fast") and r["condition"].startswith("5 m/s")}
-    assert fast["6-DOF J3Cub"] < 2 * fast["Dubins"]
 
 
 def test_documented_j3cub_flight():

@@ -139,7 +139,7 @@ def test_the_renderers_give_a_table_per_scenario_and_a_figure(tiny, tmp_path):
     md = c6.render_markdown(ds)
     assert "### calm" in md and "| fast | luenberger |" in md and "| tangent | differentiator |" in md
     row = next(line for line in md.splitlines() if line.startswith("| fast |"))
-    assert len(row.split("|")) - 2 == 13
+    assert len(row.split("|")) - 2 == 14
     paths = c6.write_outputs(ds, tmp_path / "w")
     assert [p.name for p in paths] == ["compare-6dof.nc", "compare-6dof.csv", "compare-6dof.md", "compare-6dof.png"]
     assert all(p.stat().st_size > 0 for p in paths)
@@ -194,3 +194,80 @@ def test_the_shipped_suite_builds_its_cells_on_the_brief_s_case():
     assert all(np.array_equal(p, pos[0]) for p in pos) and len(pos[0]) == suite_n
     r = np.hypot(*np.asarray(pos[0]).T) / suite.radius
     assert ((r >= 4.0) & (r <= 8.0)).all()
+
+
+#: docs/compare.md, "On a 6-DOF aircraft" (loiter compare --vehicle jsbsim): (scenario, law, observer) ->
+#: (Dubins median steady error [m], J3Cub median steady error [m], Dubins fail 5 %, J3Cub fail 5 %,
+#: J3Cub fail 20 %)
+DOCUMENTED = {
+    ("wind-turbulence", "smooth", "luenberger_a30"): (609.0, 701.0, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "smooth", "kalman_like"): (909.0, 1420.0, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "smooth", "ekf"): (105.0, 864.0, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "fast", "luenberger"): (105.0, 109.0, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "fast", "kalman_like"): (153.0, 157.0, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "fast", "ekf"): (85.6, 88.1, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "sliding_mode", "differentiator"): (19.9, 32.8, 1.00, 1.00, 0.00),
+    ("wind-turbulence", "sliding_mode", "luenberger"): (55.0, 56.7, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "sliding_mode", "kalman_like"): (72.5, 78.8, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "sliding_mode", "ekf"): (18.7, 29.1, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "tangent", "differentiator"): (18.6, 20.2, 1.00, 1.00, 0.00),
+    ("wind-turbulence", "tangent", "luenberger"): (57.3, 58.9, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "tangent", "kalman_like"): (77.8, 77.1, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "tangent", "ekf"): (31.3, 32.6, 1.00, 1.00, 0.25),
+    ("wind-turbulence", "pd_like", "differentiator"): (32.1, 31.2, 1.00, 1.00, 0.25),
+    ("wind-turbulence", "pd_like", "luenberger"): (91.0, 91.3, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "pd_like", "kalman_like"): (120.0, 124.0, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "pd_like", "ekf"): (52.9, 54.3, 1.00, 1.00, 1.00),
+    ("calm", "smooth", "luenberger_a30"): (35.2, 33.8, 1.00, 1.00, 0.00),
+    ("calm", "smooth", "kalman_like"): (32.9, 954.0, 1.00, 1.00, 0.75),
+    ("calm", "smooth", "ekf"): (23.0, 1050.0, 1.00, 1.00, 0.75),
+    ("calm", "fast", "luenberger"): (0.22, 1.83, 0.00, 0.00, 0.00),
+    ("calm", "fast", "kalman_like"): (0.214, 1.88, 0.00, 0.00, 0.00),
+    ("calm", "fast", "ekf"): (0.198, 1.54, 0.50, 0.00, 0.00),
+    ("calm", "sliding_mode", "differentiator"): (21.4, 34.3, 1.00, 1.00, 0.00),
+    ("calm", "sliding_mode", "luenberger"): (0.828, 29.9, 0.00, 1.00, 0.00),
+    ("calm", "sliding_mode", "kalman_like"): (1.13, 29.7, 0.00, 1.00, 0.00),
+    ("calm", "sliding_mode", "ekf"): (0.262, 29.2, 0.50, 1.00, 0.00),
+    ("calm", "tangent", "differentiator"): (1.46, 1.48, 0.00, 0.00, 0.00),
+    ("calm", "tangent", "luenberger"): (0.206, 0.494, 0.00, 0.00, 0.00),
+    ("calm", "tangent", "kalman_like"): (0.176, 0.49, 0.00, 0.00, 0.00),
+    ("calm", "tangent", "ekf"): (0.242, 0.519, 0.50, 0.00, 0.00),
+    ("calm", "pd_like", "differentiator"): (1.89, 2.06, 0.00, 0.00, 0.00),
+    ("calm", "pd_like", "luenberger"): (0.15, 0.999, 0.00, 0.00, 0.00),
+    ("calm", "pd_like", "kalman_like"): (0.136, 1.0, 0.00, 0.00, 0.00),
+    ("calm", "pd_like", "ekf"): (0.179, 1.01, 0.50, 0.00, 0.00),
+}
+
+
+@pytest.mark.slow
+def test_documented_6dof_comparison(tmp_path):
+    """The tables of docs/compare.md and the numbers docs/aircraft.md quotes from them: every flight of
+    the aircraft flies to the end; the median steady errors to 5 % (0.15 m below 3 m: the table's
+    rounding and JSBSim's arithmetic on another machine); the fail fractions to one run of four; the
+    paper's observer with the fast law within 2x of its Dubins error in the wind (1.03), 8x in calm
+    air; the bang-bang law's and the chattering law's bank errors on the aircraft."""
+    ds = c6.compare_6dof(workers=2, out_dir=tmp_path)
+    assert ds.sizes["cell"] == len(DOCUMENTED) and ds.sizes["run"] == 4
+    assert (ds.summary_flown.sel(model="jsbsim").values == 1).all()
+    for k in range(ds.sizes["cell"]):
+        key = (str(ds.scenario.values[k]), str(ds.law.values[k]), str(ds.observer.values[k]))
+        dub, air, fail_d, fail_a, cap_a = DOCUMENTED[key]
+        got = ds.summary_steady_mean_error.values[k]
+        assert got[0] == pytest.approx(dub, rel=0.05, abs=0.15), key
+        assert got[1] == pytest.approx(air, rel=0.05, abs=0.15), key
+        assert ds.summary_failed.values[k, 0] == pytest.approx(fail_d, abs=0.26), key
+        assert ds.summary_failed.values[k, 1] == pytest.approx(fail_a, abs=0.26), key
+        assert ds.summary_capture_failed.values[k, 1] == pytest.approx(cap_a, abs=0.26), key
+    cell = {(str(ds.scenario.values[k]), str(ds.law.values[k]), str(ds.observer.values[k])): k
+            for k in range(ds.sizes["cell"])}
+    fast_w, fast_c = cell[("wind-turbulence", "fast", "luenberger")], cell[("calm", "fast", "luenberger")]
+    assert ds.error_ratio.values[fast_w] == pytest.approx(1.03, abs=0.05) and ds.error_ratio.values[fast_w] < 2
+    assert ds.error_ratio.values[fast_c] == pytest.approx(8.35, rel=0.1)
+    bank = np.nanmedian(ds.aircraft_roll_error_rms.values, axis=1)
+    for ob in ("luenberger", "kalman_like", "ekf"):
+        assert bank[cell[("calm", "sliding_mode", ob)]] == pytest.approx(20.9, abs=1.0)
+    for ob in ("kalman_like", "ekf"):
+        assert bank[cell[("calm", "smooth", ob)]] == pytest.approx(12.0, abs=1.0)
+    alt = np.nanmax(ds.aircraft_altitude_error_max.values, axis=1)
+    calm = ds.scenario.values == "calm"
+    assert alt[calm].max() < 0.85 and 4.0 < alt[~calm].min() and alt[~calm].max() < 6.0

@@ -21,7 +21,8 @@ suite's tolerance and ``steady_mean_error`` / ``steady_max_error`` (``|range - R
 ``run.steady_revolutions`` revolutions) are the flight's own metrics (:mod:`loiter.metrics`);
 ``capture_time`` is the same band check at ``capture_tolerance`` on the recording (every
 ``run.dt * run.stride``); ``u_rms_ratio`` the RMS command over the loiter rate, ``saturated`` the
-fraction of the recording at the turn limit. On the aircraft only: the RMS bank error (roll minus
+fraction of the recording at the turn limit, ``sign_changes_per_min`` those of the command (at
+the recorded samples). On the aircraft only: the RMS bank error (roll minus
 the bank commanded) and the largest altitude and airspeed deviations over the steady window. Per
 cell and model the summaries are those of the Dubins suite: ``failed`` (not converged, including
 runs that did not fly to the end), settle-time median over all runs (``inf`` when more than half
@@ -61,11 +62,11 @@ MANIFEST = "compare-6dof.json"
 TRACK_EVERY = 1.0
 
 _RUN_FIELDS = ("status", "settle_time", "capture_time", "steady_mean_error", "steady_max_error",
-               "final_radius_error", "u_rms_ratio", "saturated_fraction")
+               "final_radius_error", "u_rms_ratio", "saturated_fraction", "sign_changes_per_min")
 _AIRCRAFT_FIELDS = ("roll_error_rms", "altitude_error_max", "airspeed_error_max")
 SUMMARY_FIELDS = ("failed", "flown", "settle_time_median", "capture_failed", "capture_time_median",
                   "steady_mean_error", "steady_max_error", "steady_worst_error", "u_rms_ratio",
-                  "saturated_fraction")
+                  "saturated_fraction", "sign_changes_per_min")
 
 
 def default_suite_path() -> Path:
@@ -167,7 +168,9 @@ def _records(ds: xr.Dataset, sc: Scenario, capture_tol: float, aircraft: bool) -
                "steady_max_error": float(d.steady_max_abs_radius_error.values),
                "final_radius_error": float(d.final_radius_error.values),
                "u_rms_ratio": float(np.sqrt(np.mean(uu**2))),
-               "saturated_fraction": float(np.mean(np.abs(uu) >= umax * (1 - 1e-12)))}
+               "saturated_fraction": float(np.mean(np.abs(uu) >= umax * (1 - 1e-12))),
+               "sign_changes_per_min": float(np.count_nonzero(np.diff(np.sign(uu[np.abs(uu) > 1e-12])))
+                                             / (max(t[last], t[1]) / 60.0))}
         if aircraft:
             w = win & ok
             rec["roll_error_rms"] = float(np.degrees(np.sqrt(np.mean((d["roll"].values[w] - d["bank_cmd"].values[w]) ** 2))))
@@ -347,7 +350,8 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
             "steady_mean_error": over("steady_mean_error", np.median),
             "steady_max_error": over("steady_max_error", np.median),
             "steady_worst_error": over("steady_max_error", np.max),
-            "u_rms_ratio": over("u_rms_ratio", np.mean), "saturated_fraction": over("saturated_fraction", np.mean)}
+            "u_rms_ratio": over("u_rms_ratio", np.mean), "saturated_fraction": over("saturated_fraction", np.mean),
+            "sign_changes_per_min": over("sign_changes_per_min", np.mean)}
 
 
 _ATTRS = {
@@ -359,6 +363,7 @@ _ATTRS = {
     "final_radius_error": {"units": "m", "long_name": "range - R at the end of the horizon"},
     "u_rms_ratio": {"units": "1", "long_name": "RMS commanded turn rate / loiter turn rate v/R"},
     "saturated_fraction": {"units": "1", "long_name": "fraction of the recording with |u| at the turn limit"},
+    "sign_changes_per_min": {"units": "min-1", "long_name": "sign changes of the turn command per minute (recorded)"},
     "roll_error_rms": {"units": "deg", "long_name": "RMS of roll - bank commanded over the steady window"},
     "altitude_error_max": {"units": "m", "long_name": "max |altitude - commanded| over the steady window"},
     "airspeed_error_max": {"units": "m/s", "long_name": "max |airspeed - commanded| over the steady window"},
@@ -436,12 +441,13 @@ def render_markdown(ds: xr.Dataset) -> str:
              (f"fail: fraction of runs that do not hold {tol} of R to the end (capture: {cap}); t50: median time "
              "from which they do (— : more than half never do); err: |range - R| over the last revolutions, "
              "mean and max, median over the runs (worst: the worst run's max); ratio: "
-             f"{ac} mean err / Dubins mean err; bank: RMS of the roll minus the bank commanded, "
+             f"{ac} mean err / Dubins mean err; sign ch./min: sign changes of the turn command per minute; "
+             "bank: RMS of the roll minus the bank commanded, "
              "alt: largest altitude deviation, over the same window."), ""]
     head = (f"| law | observer | Dubins fail {tol} | Dubins t50 [s] | Dubins err mean / max [m] | {ac} fail {tol} "
-            f"| {ac} fail {cap} | {ac} t50 [s] | {ac} err mean / max [m] | {ac} worst [m] | ratio | bank [deg] "
-            "| alt [m] |")
-    rule = "|:---|:---|" + "---:|" * 11
+            f"| {ac} fail {cap} | {ac} t50 [s] | {ac} err mean / max [m] | {ac} worst [m] | ratio "
+            f"| sign ch./min Dubins / {ac} | bank [deg] | alt [m] |")
+    rule = "|:---|:---|" + "---:|" * 12
     scen = ds.scenario.values
     for name in dict.fromkeys(scen):
         idx = np.flatnonzero(scen == name)
@@ -450,20 +456,22 @@ def render_markdown(ds: xr.Dataset) -> str:
         for k in idx:
             s = {f: ds[f"summary_{f}"].values[k] for f in SUMMARY_FIELDS}
             d, j = 0, 1
-            flown = s["flown"][j]
-            fail_j = _fmt(s["failed"][j], "frac") + ("" if flown == 1 else f" (†{1 - flown:.2f})")
+            fail_d, fail_j = (_fmt(s["failed"][m], "frac") + ("" if s["flown"][m] == 1 else f" (†{1 - s['flown'][m]:.2f})")
+                              for m in (d, j))
             row = [str(ds.law.values[k]), str(ds.observer.values[k]),
-                   _fmt(s["failed"][d], "frac"), _fmt(s["settle_time_median"][d], "s"),
+                   fail_d, _fmt(s["settle_time_median"][d], "s"),
                    f"{_fmt(s['steady_mean_error'][d])} / {_fmt(s['steady_max_error'][d])}",
                    fail_j, _fmt(s["capture_failed"][j], "frac"), _fmt(s["settle_time_median"][j], "s"),
                    f"{_fmt(s['steady_mean_error'][j])} / {_fmt(s['steady_max_error'][j])}",
                    _fmt(s["steady_worst_error"][j]), f"{float(ds.error_ratio.values[k]):.2f}",
+                   f"{_fmt(s['sign_changes_per_min'][d])} / {_fmt(s['sign_changes_per_min'][j])}",
                    f"{np.nanmedian(ds.aircraft_roll_error_rms.values[k]):.1f}",
                    f"{np.nanmax(ds.aircraft_altitude_error_max.values[k]):.1f}"]
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
-    lines.append("(†x): a fraction x of the aircraft's runs did not fly to the end (diverged, lost its "
-                 "altitude or became non-finite; counted in fail, left out of the errors).")
+    lines.append("(†x): a fraction x of the runs did not fly to the end: diverged, non-finite, lost its altitude "
+                 "(the aircraft) or left RK4's stability region even at dt/16 (the Dubins model's step check); "
+                 "counted in fail, left out of the errors.")
     return "\n".join(lines)
 
 
@@ -496,7 +504,7 @@ def figure(ds: xr.Dataset, path: str | Path, *, track_cell: int | None = None) -
         ax.set_ylim(0.05, 4 * top if np.isfinite(top) and top > 0.05 else 10.0)
         ax.set_xticks(x, [f"{ds.law.values[k]}\n{ds.observer.values[k]}" for k in idx], rotation=90, fontsize=7)
         ax.set_ylabel("steady |range - R| [m], median over the runs")
-        ax.set_title(f"{name}  (✓: most runs hold {ds.attrs['tolerance'] * 100:g} % of R)", fontsize=10)
+        ax.set_title(f"{name}  (✓: half the runs or more hold {ds.attrs['tolerance'] * 100:g} % of R)", fontsize=10)
         ax.legend(fontsize=8)
     if track_cell is None:
         hit = np.flatnonzero((ds.law.values == "fast") & (ds.observer.values == "luenberger")
