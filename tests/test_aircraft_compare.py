@@ -271,3 +271,8 @@ def test_documented_6dof_comparison(tmp_path):
     alt = np.nanmax(ds.aircraft_altitude_error_max.values, axis=1)
     calm = ds.scenario.values == "calm"
     assert alt[calm].max() < 0.85 and 4.0 < alt[~calm].min() and alt[~calm].max() < 6.0
+    # the law of [3] behind the Kalman-like observer / the EKF chatters on the aircraft only
+    sign = ds.summary_sign_changes_per_min.values
+    for ob, want in (("kalman_like", 34.4), ("ekf", 40.4)):
+        k = cell[("calm", "smooth", ob)]
+        assert sign[k, 1] == pytest.approx(want, rel=0.1) and sign[k, 0] < 0.5
