@@ -1,0 +1,306 @@
+"""Kalman-like observers of the moving-target lift: the target's unknown motion estimated from the
+range alone (docs/theory.md §9, docs/moving-target.md).
+
+The lift ``z = (ρ², d, w, m = d·w, s = |w|²)`` of the drone's position ``d`` relative to a target
+of unknown constant velocity ``w`` obeys ``z' = A z + b``, linear in ``z``, with output ``ρ² = z1``
+(7 states); a constant target acceleration ``a`` closes in 11 states, ``(ρ², d, w, a, d·w,
+|w|² - d·a, w·a, |a|²)`` — the minimal observable realisation of the 12-state lift, whose
+``d·a`` and ``|w|²`` reach the range only through their difference (docs/theory.md §9.1). On either
+lift this module runs the observer of docs/theory.md §7 (Hammouri & de León Morales) with its
+information floor::
+
+    ẑ' = A ẑ + b - S⁻¹ Cᵀ (C ẑ - s)
+    S'  = -θ S - AᵀS - S A + CᵀC + c I,     c = (θ + 2 μ) f,  S(0) = s0 I
+
+where ``μ = λmax((A0 + A0ᵀ)/2)`` is the largest eigenvalue of the symmetric part of the lift's
+constant part (``uB`` is skew and drops out): for a unit eigenvector ``v`` of ``λ = λmin(S)``,
+``λ' ≥ -(θ + 2μ) λ + c``, so ``λmin(S) ≥ min(s0, f)`` for every input and the gain
+``|S⁻¹Cᵀ| ≤ 1/min(s0, f)`` stays bounded in straight flight, where the target's velocity is
+unobservable (docs/theory.md §9.2) — the same argument as for ``kalman_like``, with ``μ`` in place
+of 1 (``μ = 1.62`` for the 7-state lift, ``1.86`` for the 11-state one).
+
+**Forms** (which measurements each needs, docs/theory.md §9.4):
+
+* ``frame = "body"`` (default): ``z~ = (ρ², x~, y~, w~1, w~2, m, s)``, driven by the turn rate
+  ``u`` alone (a gyro) — no heading, no satellite navigation; the target's velocity is estimated
+  in the drone's axes.
+* ``frame = "world"``: ``z = (ρ², d, w, m, s)``, driven by the heading ``θ`` (a magnetometer or
+  an attitude and heading reference); the velocity is estimated in world axes.
+
+* ``form = "continuous"``: the observer runs continuously on the last range that arrived, as the
+  other observers do (the measurement term ``CᵀC`` and the innovation act all the time).
+* ``form = "continuous_discrete"``: prediction between samples (``ẑ' = A ẑ + b``, ``S'`` without
+  ``CᵀC``) and an information update at each sample that arrives, of weight ``Δ`` (the sample
+  period, normalised, so that the information rate matches the continuous form):
+  ``S⁺ = S + Δ CᵀC``, ``ẑ⁺ = ẑ - Δ (S⁺)⁻¹Cᵀ (ẑ1 - s)``. A sample whose range residual
+  ``|√s - √ẑ1|`` exceeds ``gate · 2^k`` after ``k`` consecutive rejections is rejected as an
+  outlier (the threshold doubles so that a true jump, or a poor initial estimate, is accepted
+  after a few samples); ``gate = 0`` accepts every sample.
+
+**The estimate the laws see**: ``ẑ`` in the moving frame, ``(ρ², x~, y~)``, plus the target's
+velocity in the drone's axes ``(w~1, w~2)`` (:func:`estimate`; the world form rotates its
+estimate by the measured heading).
+
+**How well the target's motion is known**: :func:`velocity_information`, the smallest eigenvalue
+of the information on ``w`` once the other states are marginalised out, ``((S⁻¹)_ww)⁻¹``: it falls
+towards the floor in straight flight (``w`` unobservable) and recovers in turns.
+
+State layout: the ``n`` lifted states, the ``n(n+1)/2`` entries of ``S`` (upper triangle, row
+by row), then the count of consecutive rejected samples (continuous–discrete form; 0 otherwise).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar, Literal
+
+import numpy as np
+from pydantic import Field
+
+from .._config import Frozen, Length
+from .._jit import jit
+from ..units import Normalisation
+from . import _moving_target_kernels as K
+from ._moving_target_gen import MODELS, s_index
+from .base import N_PARAMS
+
+#: observer kinds, one per (target model, frame): the state size follows the kind
+MT_CV_BODY, MT_CV_WORLD, MT_CA_BODY, MT_CA_WORLD = 40, 41, 42, 43
+KINDS = {("constant_velocity", "body"): MT_CV_BODY, ("constant_velocity", "world"): MT_CV_WORLD,
+         ("constant_acceleration", "body"): MT_CA_BODY, ("constant_acceleration", "world"): MT_CA_WORLD}
+MODEL_OF_KIND = {MT_CV_BODY: "cv_body", MT_CV_WORLD: "cv_world", MT_CA_BODY: "ca_body", MT_CA_WORLD: "ca_world"}
+#: lifted states per target model
+N_LIFT = {"constant_velocity": 7, "constant_acceleration": 11}
+#: columns of the packed parameter row
+P_THETA, P_FLOOR_RATE, P_CONTINUOUS, P_GATE = 0, 1, 2, 3
+
+
+def n_total(n: int) -> int:
+    """Observer states of an ``n``-state lift: ``ẑ``, the upper triangle of ``S``, the reject count."""
+    return n + n * (n + 1) // 2 + 1
+
+
+def lift_matrices(model: str, u: float = 0.0, theta: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``A, b`` of a lift of :data:`loiter.observers._moving_target_gen.MODELS` (NumPy, for the
+    floor's ``μ`` and for analysis) at turn rate ``u`` (body) or heading ``theta`` (world)."""
+    spec = MODELS[model]
+    env = {"u": u, "ch": math.cos(theta), "sh": math.sin(theta)}
+    A = np.zeros((spec["n"], spec["n"]))
+    for i, j, c in spec["A"]:
+        A[i, j] += eval(c, {}, env)  # the table's own coefficients, a few fixed expressions
+    b = np.zeros(spec["n"])
+    for i, c in spec["b"]:
+        b[i] = eval(c, {}, env)
+    return A, b
+
+
+def symmetric_bound(model: str) -> float:
+    """``μ = λmax((A + Aᵀ)/2)`` of the lift's input-free part (the turn rate's part is skew; the
+    world form's heading is a rotation of the body form's, which leaves the spectrum alone)."""
+    A, _ = lift_matrices(model.replace("world", "body"))
+    return float(np.linalg.eigvalsh(0.5 * (A + A.T)).max())
+
+
+class MovingTargetObserver(Frozen):
+    """Kalman-like observer of the moving-target lift (docs/theory.md §9; module docstring).
+
+    Parameters (normalised units: time in R/v, lengths in loiter radii)
+    -------------------------------------------------------------------
+    target_model : ``"constant_velocity"`` (7 lifted states) or ``"constant_acceleration"`` (11:
+        the minimal observable realisation of the 12-state lift).
+    frame : ``"body"`` (needs the turn rate only) or ``"world"`` (needs the heading).
+    form : ``"continuous"`` or ``"continuous_discrete"`` (update at the sensor's samples).
+    theta : float > 0
+        Forgetting rate θ.
+    s0 : float > 0
+        Initial information ``S(0) = s0 I``.
+    floor : float ≥ 0
+        Guaranteed lower bound on ``λmin(S)``; the gain stays below ``1/min(s0, floor)``.
+    gate : length ≥ 0
+        Outlier gate on the range residual [m] (continuous–discrete form; 0: off).
+    """
+
+    kind: Literal["moving_target"] = "moving_target"
+    target_model: Literal["constant_velocity", "constant_acceleration"] = "constant_velocity"
+    frame: Literal["body", "world"] = "body"
+    form: Literal["continuous", "continuous_discrete"] = "continuous"
+    theta: float = Field(0.5, gt=0.0, le=100.0, allow_inf_nan=False)
+    s0: float = Field(1.0, gt=0.0, allow_inf_nan=False)
+    floor: float = Field(1e-3, ge=0.0, allow_inf_nan=False)
+    gate: Length = Field(0.0, ge=0.0)
+
+    #: the largest state (11-state lift); the engine sizes a run's state from :attr:`size`
+    n_states: ClassVar[int] = n_total(11)
+
+    @property
+    def model(self) -> str:
+        return MODEL_OF_KIND[self.code]
+
+    @property
+    def code(self) -> int:
+        return KINDS[(self.target_model, self.frame)]
+
+    @property
+    def n_lift(self) -> int:
+        return N_LIFT[self.target_model]
+
+    @property
+    def size(self) -> int:
+        """This observer's number of state variables."""
+        return n_total(self.n_lift)
+
+    @property
+    def floor_rate(self) -> float:
+        """``c = (θ + 2μ) f`` of ``S'``."""
+        return (self.theta + 2.0 * symmetric_bound(self.model)) * self.floor
+
+    def pack(self, norm: Normalisation) -> tuple[int, np.ndarray]:
+        p = np.zeros(N_PARAMS)
+        p[P_THETA] = self.theta
+        p[P_FLOOR_RATE] = self.floor_rate
+        p[P_CONTINUOUS] = 1.0 if self.form == "continuous" else 0.0
+        p[P_GATE] = self.gate / norm.length
+        return self.code, p
+
+    def initial_state(self, zhat0: np.ndarray, theta0: np.ndarray | float = 0.0) -> np.ndarray:
+        """The observer's state from an initial moving-frame estimate ``(ρ², x~, y~)``: the target
+        velocity (and acceleration) estimated at 0, ``S = s0 I``. The world form rotates ``(x~, y~)``
+        into world axes with the initial heading ``theta0``."""
+        zhat0 = np.asarray(zhat0, float)
+        n = self.n_lift
+        out = np.zeros(zhat0.shape[:-1] + (self.size,))
+        out[..., 0] = zhat0[..., 0]
+        if self.frame == "body":
+            out[..., 1:3] = zhat0[..., 1:3]
+        else:
+            c, s = np.cos(theta0), np.sin(theta0)
+            out[..., 1] = c * zhat0[..., 1] - s * zhat0[..., 2]
+            out[..., 2] = s * zhat0[..., 1] + c * zhat0[..., 2]
+        for i in range(n):
+            out[..., s_index(n, i, i)] = self.s0
+        return out
+
+    @property
+    def gain_bound(self) -> float:
+        lo = min(self.s0, self.floor)
+        return 1.0 / lo if lo > 0.0 else math.inf
+
+    def stiffness(self, umax: float, norm: Normalisation | None = None) -> np.ndarray:
+        """Eigenvalues the RK4 step must resolve, conservatively: the half disk of radius
+        ``‖A‖∞ + gain bound`` (the error matrix) and the circle ``θ + 2‖A‖∞`` (the equation for ``S``),
+        as :meth:`loiter.observers.KalmanLikeObserver.stiffness`; along the trajectory the engine
+        evaluates :func:`local_stiffness`."""
+        A, _ = lift_matrices(self.model, u=umax)
+        na = float(np.abs(A).sum(axis=1).max())
+        lo = min(self.s0, self.floor) if self.floor > 0.0 else self.s0
+        radius = na + 1.0 / lo
+        phi = np.linspace(0.5 * np.pi, 1.5 * np.pi, 73)
+        return np.concatenate([radius * np.exp(1j * phi), (self.theta + 2.0 * na) * np.exp(1j * phi)])
+
+
+# --- compiled dispatch on the kind -----------------------------------------------------------------
+
+@jit
+def n_states(kind):
+    if kind == MT_CV_BODY or kind == MT_CV_WORLD:
+        return 36
+    if kind == MT_CA_BODY or kind == MT_CA_WORLD:
+        return 78
+    return 0
+
+
+@jit
+def is_moving_target(kind):
+    return kind == MT_CV_BODY or kind == MT_CV_WORLD or kind == MT_CA_BODY or kind == MT_CA_WORLD
+
+
+@jit
+def rates_cv(kind, p, e, s, u, ch, sh):
+    """The right-hand side of a constant-velocity observer (36 numbers): ``ẑ``, ``S``, the reject
+    count (constant between samples). ``u``: the flown turn rate; ``ch, sh``: the heading's cosine
+    and sine (used by the world form only)."""
+    if kind == MT_CV_BODY:
+        return K.rates_cv_body(p[P_THETA], p[P_FLOOR_RATE], p[P_CONTINUOUS], e, s, u, ch, sh) + (0.0,)
+    return K.rates_cv_world(p[P_THETA], p[P_FLOOR_RATE], p[P_CONTINUOUS], e, s, u, ch, sh) + (0.0,)
+
+
+@jit
+def rates_ca(kind, p, e, s, u, ch, sh):
+    """The right-hand side of a constant-acceleration observer (78 numbers)."""
+    if kind == MT_CA_BODY:
+        return K.rates_ca_body(p[P_THETA], p[P_FLOOR_RATE], p[P_CONTINUOUS], e, s, u, ch, sh) + (0.0,)
+    return K.rates_ca_world(p[P_THETA], p[P_FLOOR_RATE], p[P_CONTINUOUS], e, s, u, ch, sh) + (0.0,)
+
+
+@jit
+def _gated(p, e, s, nrej):
+    """True if the sample ``s`` is rejected: its range residual is beyond ``gate · 2^nrej``."""
+    gate = p[P_GATE]
+    if not gate > 0.0:
+        return False
+    resid = abs(math.sqrt(max(s, 0.0)) - math.sqrt(max(e[0], 0.0)))
+    return resid > gate * 2.0 ** min(nrej, 60.0)
+
+
+@jit
+def update_cv(kind, p, e, s, wgt):
+    """The sample update of the continuous–discrete form (a tuple of 36 numbers); ``wgt`` is the
+    sample's weight, the sample period (normalised). The continuous form is returned unchanged."""
+    nrej = e[35]
+    if p[P_CONTINUOUS] > 0.5:
+        return K.update_cv_body(e, s, 0.0) + (nrej,)
+    if _gated(p, e, s, nrej):
+        return K.update_cv_body(e, s, 0.0) + (nrej + 1.0,)
+    if kind == MT_CV_BODY:
+        return K.update_cv_body(e, s, wgt) + (0.0,)
+    return K.update_cv_world(e, s, wgt) + (0.0,)
+
+
+@jit
+def update_ca(kind, p, e, s, wgt):
+    """:func:`update_cv` for the constant-acceleration observers (78 numbers)."""
+    nrej = e[77]
+    if p[P_CONTINUOUS] > 0.5:
+        return K.update_ca_body(e, s, 0.0) + (nrej,)
+    if _gated(p, e, s, nrej):
+        return K.update_ca_body(e, s, 0.0) + (nrej + 1.0,)
+    if kind == MT_CA_BODY:
+        return K.update_ca_body(e, s, wgt) + (0.0,)
+    return K.update_ca_world(e, s, wgt) + (0.0,)
+
+
+@jit
+def estimate(kind, e, ch, sh):
+    """What the laws see: ``(ρ², x~, y~, w~1, w~2)``, the moving-frame estimate and the target's
+    velocity in the drone's axes (the world form rotates its estimate by the heading ``ch, sh``)."""
+    if kind == MT_CV_BODY or kind == MT_CA_BODY:
+        return e[0], e[1], e[2], e[3], e[4]
+    return (e[0], ch * e[1] + sh * e[2], -sh * e[1] + ch * e[2], ch * e[3] + sh * e[4],
+            -sh * e[3] + ch * e[4])
+
+
+@jit
+def velocity_information(kind, e):
+    """``λmin`` of the marginal information on the target velocity (see the module docstring)."""
+    if kind == MT_CV_BODY:
+        return K.velocity_information_cv_body(e)
+    if kind == MT_CV_WORLD:
+        return K.velocity_information_cv_world(e)
+    if kind == MT_CA_BODY:
+        return K.velocity_information_ca_body(e)
+    return K.velocity_information_ca_world(e)
+
+
+@jit
+def local_stiffness(kind, p, e, u, ch, sh):
+    """A bound on ``|λ|`` of the observer's Jacobian at its state ``e`` (generated, see
+    :mod:`loiter.observers._moving_target_gen`)."""
+    th = p[P_THETA]
+    g = p[P_CONTINUOUS]
+    if kind == MT_CV_BODY:
+        return K.stiffness_cv_body(th, g, e, u, ch, sh)
+    if kind == MT_CV_WORLD:
+        return K.stiffness_cv_world(th, g, e, u, ch, sh)
+    if kind == MT_CA_BODY:
+        return K.stiffness_ca_body(th, g, e, u, ch, sh)
+    return K.stiffness_ca_world(th, g, e, u, ch, sh)
