@@ -1,0 +1,74 @@
+r"""Guidance relative to the estimated target motion (docs/moving-target.md, docs/theory.md §9.5).
+
+**The transformation.** With the target moving at a constant velocity ``w`` (normalised by the
+airspeed, ``|w| < 1``), the drone's velocity relative to the target is ``v_r = e(θ) - w``, of speed
+``V = |v_r|`` and direction ``ψ``. In the target's frame the relative position ``d`` obeys
+
+    d' = V e(ψ),      ψ' = θ' (1 - w·e(θ)) / V²
+
+(``v_r' = θ' e(θ)^⊥`` and ``v_r × e^⊥ = v_r·e = 1 - w·e``). Measured along the relative path
+(arc length ``σ``, ``dσ = V dt``) this is the paper's Dubins model, ``d_σ = e(ψ)``,
+``ψ_σ = κ``, with the curvature ``κ`` as its input. So every fixed-target law ``κ = law(x_r, y_r)``
+— read in the frame of ``v_r``, ``x_r`` along it and ``y_r`` to its left — flies the same *paths*
+relative to the moving target as it flies around a fixed one, if the drone turns at
+
+    θ' = V³ κ / (1 - w·e(θ)),    saturated at the vehicle's limit ``umax``.
+
+The fixed-target law's properties that are statements about paths (the Lyapunov function of the
+fast law, the exact loiter circle, the synthesis' switching curves) carry over unchanged; rates per
+unit time scale by ``V``. The turn rate needed on the loiter circle (``κ = 1``) is
+``V³/(1 - w·e)`` = ``(1 + |w|)²`` at most (flying against the target's motion): the loiter relative to a
+target at 0.3 of the airspeed needs 1.69 loiter rates, within the compare suite's ``umax = 1.83``.
+
+**Certainty equivalence.** The laws are fed the observer's estimate: ``(x~, y~)`` and the target
+velocity in the drone's axes ``(w~1, w~2)`` (:mod:`loiter.observers.moving_target`). A law that
+reads ``(ρ², x~ = ρ ρ')`` (the range-only baselines) reads them in the relative frame too
+(``x_r = ρ ρ_σ``). With ``w = 0`` the transformation is the identity.
+
+**Excitation.** The target's velocity is unobservable in straight flight (docs/theory.md §9.2), and
+the fixed-target laws fly straight at the target from far away. When the observer's velocity
+information (:func:`loiter.observers.moving_target.velocity_information`) is below ``info_min`` the
+command gets a bounded weave ``a·umax·sin(2π t / T)`` (``a`` ≤ 1, the sum saturated at ``umax``):
+the heading swings by ``a·umax·T/(2π)`` radians, enough to make the target's velocity observable,
+while the mean course still closes on the target.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._jit import jit
+
+#: relative speeds below this (normalised) leave the law's command as it is (the transformation
+#: is singular at V = 0, which needs a target as fast as the drone)
+V_MIN = 0.05
+
+
+@jit
+def relative_frame(z2, z3, w1, w2, wmax):
+    """``(x_r, y_r, V, f)``: the estimated position in the frame of the relative velocity, its
+    speed ``V`` and the turn-rate factor ``f = V³/(1 - w~1)`` (``θ' = f κ``). The estimated target
+    velocity is first limited to ``|w| ≤ wmax`` (a target slower than the drone: a transient
+    estimate beyond it is not acted on in full)."""
+    wn = math.sqrt(w1 * w1 + w2 * w2)
+    if wn > wmax:
+        w1 = w1 * (wmax / wn)
+        w2 = w2 * (wmax / wn)
+    a = 1.0 - w1
+    b = -w2
+    V = math.sqrt(a * a + b * b)
+    if V < V_MIN or a <= 0.0:
+        return z2, z3, V, 1.0
+    cb = a / V
+    sb = b / V
+    return cb * z2 + sb * z3, -sb * z2 + cb * z3, V, V * V * V / a
+
+
+@jit
+def weave(p_obs, info, t, umax):
+    """The excitation term: ``a·umax·sin(2π t/T)`` while ``info < info_min``, else 0
+    (``p_obs[4:7] = (a, 2π/T, info_min)``)."""
+    a = p_obs[4]
+    if a > 0.0 and info < p_obs[6]:
+        return a * umax * math.sin(p_obs[5] * t)
+    return 0.0
