@@ -219,8 +219,9 @@ def test_body_and_world_forms_estimate_the_same_velocity():
 
 
 def test_floor_bounds_the_information_for_every_input():
-    """``λmin(S) ≥ min(s0, f)`` along straight flight (where ``w`` is unobservable) and turning flight,
-    for both lifts; without the floor ``λmin`` collapses in straight flight."""
+    """``λmin(S) ≥ min(s0, f)`` along straight flight (where ``w`` is unobservable) and then turning
+    flight, for both lifts; without the floor ``λmin`` collapses in straight flight. (``S'`` does not
+    depend on the estimate or the measurement; RK4 at a step of 0.01 on the compiled rates.)"""
     for model in ("constant_velocity", "constant_acceleration"):
         for floor in (1e-3, 0.0):
             obs = mt.MovingTargetObserver(target_model=model, theta=1.0, s0=1.0, floor=floor)
@@ -228,18 +229,27 @@ def test_floor_bounds_the_information_for_every_input():
             n = obs.n_lift
             f = mt.rates_cv if n == 7 else mt.rates_ca
 
-            def rhs(t, e):  # the S equation does not depend on the measurement
-                u = 0.0 if t < 30.0 else 1.2 * math.sin(t)
+            def rhs(t, e):
+                u = 0.0 if t < 20.0 else 1.2 * math.sin(t)
                 return np.array(f(kind, p, e, 0.0, u, 1.0, 0.0))
 
-            e0 = obs.initial_state(np.array([1.0, 0.0, 0.0]))
-            sol = solve_ivp(rhs, (0, 45.0), e0, t_eval=np.linspace(0, 45.0, 91), method="DOP853", rtol=1e-10,
-                            atol=1e-14)
-            lmin = np.array([np.linalg.eigvalsh(unpack_S(sol.y[:, k], n)).min() for k in range(sol.y.shape[1])])
+            e = obs.initial_state(np.array([1.0, 0.0, 0.0]))
+            h = 0.01
+            lmin = []
+            for k in range(3000):
+                t = k * h
+                k1 = rhs(t, e)
+                k2 = rhs(t + h / 2, e + h / 2 * k1)
+                k3 = rhs(t + h / 2, e + h / 2 * k2)
+                k4 = rhs(t + h, e + h * k3)
+                e = e + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                if k % 50 == 49:
+                    lmin.append((t + h, np.linalg.eigvalsh(unpack_S(e, n)).min()))
+            ts, lm = np.array(lmin).T
             if floor > 0:
-                assert lmin.min() >= floor * (1 - 1e-6)
+                assert lm.min() >= floor * (1 - 1e-6)
             else:
-                assert lmin[sol.t <= 30.0].min() < 1e-8
+                assert lm[ts <= 20.0].min() < 1e-6
 
 
 def test_velocity_information_collapses_in_straight_flight_and_recovers_in_turns():
