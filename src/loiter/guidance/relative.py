@@ -27,8 +27,8 @@ reads ``(ρ², x~ = ρ ρ')`` (the range-only baselines) reads them in the relat
 
 **Excitation.** The target's velocity is unobservable in straight flight (docs/theory.md §9.2), and
 the fixed-target laws fly straight at the target from far away. When the observer's velocity
-information (:func:`loiter.observers.moving_target.velocity_information`) is below ``info_min`` the
-command gets a bounded weave ``a·umax·sin(2π t / T)`` (``a`` ≤ 1, the sum saturated at ``umax``):
+information (:func:`loiter.observers.moving_target.velocity_information`) is below ``info_min``
+on the approach (estimated range beyond 2 R) the command gets a bounded weave ``a·umax·sin(2π t / T)`` (``a`` ≤ 1, the sum saturated at ``umax``):
 the heading swings by ``a·umax·T/(2π)`` radians, enough to make the target's velocity observable,
 while the mean course still closes on the target.
 """
@@ -64,11 +64,17 @@ def relative_frame(z2, z3, w1, w2, wmax):
     return cb * z2 + sb * z3, -sb * z2 + cb * z3, V, V * V * V / a
 
 
+#: the weave is flown only while the estimated range is beyond this (loiter radii): on the circle
+#: the loiter's own turning excites the estimator
+WEAVE_RANGE = 2.0
+
+
 @jit
-def weave(p_obs, info, t, umax):
-    """The excitation term: ``a·umax·sin(2π t/T)`` while ``info < info_min``, else 0
-    (``p_obs[4:7] = (a, 2π/T, info_min)``)."""
+def weave(p_obs, info, z1, t, umax):
+    """The excitation term: ``a·umax·sin(2π t/T)`` while ``info < info_min`` and the estimated
+    range ``sqrt(ẑ1)`` is beyond :data:`WEAVE_RANGE`, else 0 (``p_obs[4:7] = (a, 2π/T, info_min)``,
+    the observer's packed row)."""
     a = p_obs[4]
-    if a > 0.0 and info < p_obs[6]:
+    if a > 0.0 and info < p_obs[6] and z1 > WEAVE_RANGE * WEAVE_RANGE:
         return a * umax * math.sin(p_obs[5] * t)
     return 0.0

@@ -72,7 +72,7 @@ MODEL_OF_KIND = {MT_CV_BODY: "cv_body", MT_CV_WORLD: "cv_world", MT_CA_BODY: "ca
 #: lifted states per target model
 N_LIFT = {"constant_velocity": 7, "constant_acceleration": 11}
 #: columns of the packed parameter row
-P_THETA, P_FLOOR_RATE, P_CONTINUOUS, P_GATE = 0, 1, 2, 3
+P_THETA, P_FLOOR_RATE, P_CONTINUOUS, P_GATE, P_WEAVE_A, P_WEAVE_W, P_WEAVE_BELOW, P_WMAX = range(8)
 
 
 def n_total(n: int) -> int:
@@ -118,6 +118,15 @@ class MovingTargetObserver(Frozen):
         Guaranteed lower bound on ``λmin(S)``; the gain stays below ``1/min(s0, floor)``.
     gate : length ≥ 0
         Outlier gate on the range residual [m] (continuous–discrete form; 0: off).
+    w_max : float in (0, 1)
+        The largest target speed (fraction of the airspeed) the guidance acts on
+        (:func:`loiter.guidance.relative.relative_frame`).
+    weave_amplitude : float in [0, 1]
+        The excitation weave's amplitude, a fraction of the turn limit (0: no weave).
+    weave_period : float > 0
+        Its period (R/v).
+    weave_below : float ≥ 0
+        The weave is flown while the velocity information is below this.
     """
 
     kind: Literal["moving_target"] = "moving_target"
@@ -128,6 +137,10 @@ class MovingTargetObserver(Frozen):
     s0: float = Field(1.0, gt=0.0, allow_inf_nan=False)
     floor: float = Field(1e-3, ge=0.0, allow_inf_nan=False)
     gate: Length = Field(0.0, ge=0.0)
+    w_max: float = Field(0.5, gt=0.0, lt=1.0)
+    weave_amplitude: float = Field(0.5, ge=0.0, le=1.0)
+    weave_period: float = Field(2.0, gt=0.0, allow_inf_nan=False)
+    weave_below: float = Field(1.0, ge=0.0, allow_inf_nan=False)
 
     #: the largest state (11-state lift); the engine sizes a run's state from :attr:`size`
     n_states: ClassVar[int] = n_total(11)
@@ -160,6 +173,10 @@ class MovingTargetObserver(Frozen):
         p[P_FLOOR_RATE] = self.floor_rate
         p[P_CONTINUOUS] = 1.0 if self.form == "continuous" else 0.0
         p[P_GATE] = self.gate / norm.length
+        p[P_WEAVE_A] = self.weave_amplitude
+        p[P_WEAVE_W] = 2.0 * math.pi / self.weave_period
+        p[P_WEAVE_BELOW] = self.weave_below
+        p[P_WMAX] = self.w_max
         return self.code, p
 
     def initial_state(self, zhat0: np.ndarray, theta0: np.ndarray | float = 0.0) -> np.ndarray:
