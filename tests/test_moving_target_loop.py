@@ -204,14 +204,26 @@ def fly(case, n_starts, obs=None, law=None, rec_every=400, n_steps=None):
     return np.array(out), recs
 
 
-def summary(met):
+def velocity_error_after_capture(met, recs):
+    """The velocity estimate's error [m/s] one revolution after each run's capture (its settle
+    time), from the record."""
+    out = []
+    for m, rec in zip(met, recs):
+        j = np.searchsorted(rec[:, 0], m[0] + REV)
+        out.append(np.hypot(rec[j, 2], rec[j, 3]) * V if j < len(rec) and np.isfinite(rec[j, 0]) else np.nan)
+    return np.array(out)
+
+
+def summary(met, recs=None):
     """Converged (settled within the horizon, with 3 revolutions to spare), median settle time [s],
     mean steady |ρ - R| [m] (mean over runs), max, time at the turn limit (mean fraction), final
-    velocity error [m/s] (max over runs)."""
+    velocity error [m/s] (max over runs) and one revolution after capture (max over runs)."""
     settled = met[:, 0] < HORIZON - 3.0 * REV
     return {"converged": int(settled.sum()), "runs": len(met), "median_settle_s": float(np.median(met[:, 0]) * TU),
             "steady_mean_m": float(met[:, 1].mean() * R), "steady_max_m": float(met[:, 2].max() * R),
-            "saturated": float(met[:, 3].mean()), "velocity_error_ms": float(met[:, 4].max() * V)}
+            "saturated": float(met[:, 3].mean()), "velocity_error_ms": float(met[:, 4].max() * V),
+            "velocity_error_after_capture_ms": (float(np.max(velocity_error_after_capture(met, recs)))
+                                                if recs is not None else math.nan)}
 
 
 N_STARTS = 8
@@ -220,18 +232,30 @@ CASES = ["target-0.1", "target-0.2", "target-0.3", "wind-0.2"]
 
 @pytest.fixture(scope="module")
 def table():
-    return {case: summary(fly(case, N_STARTS)[0]) for case in CASES}
+    return {case: summary(*fly(case, N_STARTS)) for case in CASES}
+
+
+#: docs/moving-target.md's table: median settle [s], mean steady error [m], worst [m], saturated
+DOCUMENTED = {"target-0.1": (177, 0.20, 0.70, 0.014), "target-0.2": (185, 0.20, 0.68, 0.013),
+              "target-0.3": (201, 0.20, 0.64, 0.016), "wind-0.2": (172, 0.18, 0.69, 0.014)}
 
 
 @pytest.mark.slow
 def test_moving_target_figures(table):
-    """docs/moving-target.md's table (8 far starts a case, the fast law behind the observer)."""
+    """docs/moving-target.md's table (8 far starts a case, the fast law behind the observer): every
+    run converges, the steady error is well below 0.5 m, the turn limit is rarely reached, and the
+    documented numbers are reproduced (seeded runs; the tolerances cover round-off across CPUs,
+    which moves a settle time by a step or a record and an 8-run mean by a few centimetres)."""
     for case, row in table.items():
+        settle, mean, worst, sat = DOCUMENTED[case]
         assert row["converged"] == row["runs"], (case, row)
         assert row["saturated"] < 0.10, (case, row)
         assert row["steady_mean_m"] < 0.5, (case, row)
-    assert table["target-0.3"]["steady_mean_m"] == pytest.approx(0.21, abs=0.03)
-    assert table["target-0.3"]["median_settle_s"] < 300.0
+        assert row["median_settle_s"] == pytest.approx(settle, abs=3.0), (case, row)
+        assert row["steady_mean_m"] == pytest.approx(mean, abs=0.02), (case, row)
+        assert row["steady_max_m"] == pytest.approx(worst, abs=0.05), (case, row)
+        assert row["saturated"] == pytest.approx(sat, abs=0.002), (case, row)
+        assert row["velocity_error_ms"] < 0.03, (case, row)
 
 
 def test_one_run_at_the_hardest_speed_converges_and_holds_the_circle():
@@ -247,4 +271,4 @@ def test_one_run_at_the_hardest_speed_converges_and_holds_the_circle():
 if __name__ == "__main__":
     n = int(sys.argv[1]) if len(sys.argv) > 1 else N_STARTS
     for case in CASES:
-        print(case, summary(fly(case, n)[0]), flush=True)
+        print(case, summary(*fly(case, n)), flush=True)
