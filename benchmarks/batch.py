@@ -190,10 +190,8 @@ def _kernel_call(b: Batch, kernel):
     rec = np.full((n, 1, engine.N_REC), np.nan)
     met = np.full((n, engine.N_MET), np.nan)
     status = np.zeros(n, np.int8)
-    args = (y0, b.run_ids, np.uint64(pre.seed), b.rows["veh"], pre.tk, b.rows["tp"], b.rows["wind"], b.rows["sp"],
-            pre.ek, b.rows["ep"], pre.lk, b.rows["lp"], pre.sigma, pre.dt, pre.n_steps, pre.tick, pre.n_steps + 1,
-            pre.tol, pre.hold, pre.window_start, float(b.scenario.run.divergence_radius), False, rec, met, status)
-    return lambda: kernel(*args)
+    args = pre.args(y0, b.run_ids, b.rows, stride=pre.n_steps + 1)
+    return lambda: kernel(args, rec, met, status)
 
 
 def _best(fn, repeats: int) -> float:

@@ -41,10 +41,8 @@ def _engine(b: Batch, early_stop: bool, tol: float):
     rec = np.full((n, 2, engine.N_REC), np.nan)
     met = np.full((n, engine.N_MET), np.nan)
     status = np.zeros(n, np.int8)
-    engine.run_batch(b.initial_states(np.arange(n)), b.run_ids, np.uint64(pre.seed), b.rows["veh"], pre.tk,
-                     b.rows["tp"], b.rows["wind"], b.rows["sp"], pre.ek, b.rows["ep"], pre.lk, b.rows["lp"],
-                     pre.sigma, pre.dt, pre.n_steps, pre.tick, pre.n_steps, tol, pre.hold, pre.window_start,
-                     float(b.scenario.run.divergence_radius), early_stop, rec, met, status)
+    engine.run_batch(pre.args(b.initial_states(np.arange(n)), b.run_ids, b.rows, stride=pre.n_steps, tol=tol,
+                              early_stop=early_stop), rec, met, status)
     final = np.stack([rec[:, 1, engine.REC_FIELDS.index(f)] for f in _COLS], axis=1)
     return final, met[:, :c_reference.N_MET], status  # the C loop keeps the first 13 metrics (no step monitor)
 

@@ -138,7 +138,7 @@ def test_recording_metrics_equal_the_engine_metrics_at_stride_one():
     rec = np.full((n, pre.n_steps + 1, engine.N_REC), np.nan)
     met = np.full((n, engine.N_MET), np.nan)
     status = np.zeros(n, np.int8)
-    engine.run_batch(*pre.args(pre.y0, np.arange(n)), rec, met, status)
+    engine.run_batch(pre.args(pre.y0, np.arange(n)), rec, met, status)
     met2, status2 = metrics.from_recording(rec, pre)
     np.testing.assert_array_equal(status, status2)
     assert set(status) == {engine.CONVERGED, engine.NOT_CONVERGED}  # both branches exercised

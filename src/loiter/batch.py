@@ -143,10 +143,9 @@ class Batch:
             rec = np.full((sub.size, 1, engine.N_REC), np.nan)
             m = np.full((sub.size, engine.N_MET), np.nan)
             st = np.zeros(sub.size, np.int8)
-            kernel(y0[sub], self.run_ids[ids[sub]], np.uint64(p.seed), sel["veh"], p.tk, sel["tp"],
-                   sel["wind"], sel["sp"], p.ek, sel["ep"], p.lk, sel["lp"], p.sigma, p.dt, p.n_steps,
-                   p.tick, p.n_steps + 1, p.tol if tol is None else tol, p.hold if hold is None else hold,
-                   p.window_start, float(self.scenario.run.divergence_radius), early_stop, rec, m, st)
+            over = {"tol": tol, "hold": hold}
+            kernel(p.args(y0[sub], self.run_ids[ids[sub]], sel, stride=p.n_steps + 1, early_stop=early_stop,
+                          **{k: v for k, v in over.items() if v is not None}), rec, m, st)
             met[sub], status[sub] = m, st
 
         run(pre, np.arange(n))

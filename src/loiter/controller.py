@@ -34,6 +34,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from . import engine, observers, sensor
+from .engine.rhs import rhs
+from .engine.tuples import axpy, load, rk4_sum, store
 from ._jit import jit
 from .errors import ConfigError
 from .guidance import CustomLaw, gvf, l1, vector_field
@@ -50,14 +52,14 @@ def _rk4_step(y, t, h, s_held, veh, tk, tp, wind, ek, ep, lk, lp, ns):
     """One RK4 step of the engine's right-hand side from the state tuple ``y`` at ``t``, step ``h``:
     the stages and combinations of the engine's lanes (``_stage1`` … ``_stage4``), the heading
     vector renormalised as there. Returns the new state tuple."""
-    k1 = engine.rhs(t, y, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    ys = engine._axpy(y, 0.5 * h, k1, ns)
-    k2 = engine.rhs(t + 0.5 * h, ys, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    ys = engine._axpy(y, 0.5 * h, k2, ns)
-    k3 = engine.rhs(t + 0.5 * h, ys, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    ys = engine._axpy(y, h, k3, ns)
-    k4 = engine.rhs(t + h, ys, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    yn = engine._rk4_sum(y, h / 6.0, k1, k2, k3, k4, ns)
+    k1 = rhs(t, y, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
+    ys = axpy(y, 0.5 * h, k1, ns)
+    k2 = rhs(t + 0.5 * h, ys, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
+    ys = axpy(y, 0.5 * h, k2, ns)
+    k3 = rhs(t + 0.5 * h, ys, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
+    ys = axpy(y, h, k3, ns)
+    k4 = rhs(t + h, ys, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
+    yn = rk4_sum(y, h / 6.0, k1, k2, k3, k4, ns)
     nrm = 1.0 / math.sqrt(yn[engine.IC] * yn[engine.IC] + yn[engine.IS] * yn[engine.IS])
     return (yn[0], yn[1], yn[2], yn[3] * nrm, yn[4] * nrm) + yn[5:]
 
@@ -67,20 +69,20 @@ def _advance(ya, base, k0, n, dt, h_last, s_held, veh, tk, tp, wind, ek, ep, lk,
     """Integrate the state array ``ya`` in place: ``n`` steps of ``dt`` at times ``base + k dt``
     (``k = k0 …``), then one step of ``h_last`` if it is > 0."""
     ns = engine.IE + observers.n_states(ek)
-    y = engine._load(ya, 0, 1, ns)
+    y = load(ya, 0, 1, ns)
     for k in range(k0, k0 + n):
         y = _rk4_step(y, base + k * dt, dt, s_held, veh, tk, tp, wind, ek, ep, lk, lp, ns)
     if h_last > 0.0:
         y = _rk4_step(y, base + (k0 + n) * dt, h_last, s_held, veh, tk, tp, wind, ek, ep, lk, lp, ns)
-    engine._store(ya, 0, 1, y, ns)
+    store(ya, 0, 1, y, ns)
 
 
 @jit(hot=False)
 def _command(ya, s_held, veh, tk, tp, wind, ek, ep, lk, lp, t):
     """``(u, ẑ1, ẑ2, ẑ3)`` at the state ``ya``: the law's command (unsaturated) and the estimate."""
     ns = engine.IE + observers.n_states(ek)
-    y = engine._load(ya, 0, 1, ns)
-    u = engine.rhs(t, y, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[1]
+    y = load(ya, 0, 1, ns)
+    u = rhs(t, y, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[1]
     z1, z2, z3 = observers.estimate(ek, ep, y[engine.IE:], 0.0, 0.0, 0.0)
     return u, z1, z2, z3
 
@@ -141,7 +143,7 @@ class Controller:
         if guidance is not None:
             scenario = scenario.replace(guidance=guidance)
         self._setup(scenario)
-        self._y = np.zeros(engine.N_STATE)
+        self._y = np.zeros(engine.state_width(scenario.observer.n_states))
         self._y[engine.IC] = 1.0
         self._t = math.nan       # last update [s]
         self._base = 0.0         # integration times are base + k dt (normalised), as in the engine
@@ -252,8 +254,8 @@ class Controller:
         try:
             c = cls(scenario_from_dict(data["scenario"]))
             y = np.asarray(data["y"], float)
-            if y.shape != (engine.N_STATE,):
-                raise ConfigError(f"controller state: y must have {engine.N_STATE} entries")
+            if y.shape != c._y.shape:
+                raise ConfigError(f"controller state: y must have {c._y.size} entries")
             c._y = y.copy()
             c._t = math.nan if data["t"] is None else float(data["t"])
             c._base = float(data["base"])

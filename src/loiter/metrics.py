@@ -1,5 +1,5 @@
 """Per-run figures of merit, from a recording (for the reference path; the engine accumulates the
-same quantities at every step, see :data:`loiter.engine.MET_FIELDS`).
+same quantities at every step, see :data:`loiter.engine.layout.MET_FIELDS`).
 
 Convergence: the drone is *on the loiter* when ``|ρ - R| ≤ tol R`` and the target is on the
 loiter side (``σ y~ < 0``); it has *converged* once it stays there for at least one revolution
@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import engine
+from .engine import layout
 
 
 def reduced_from_recording(rec: np.ndarray):
     """True ``(x~, y~, ρ²)`` from recorded world states and target positions (paper eq. 3), with the
     heading vector the engine flies (not ``cos``/``sin`` of the separately integrated ``θ``)."""
-    f = {name: rec[..., j] for j, name in enumerate(engine.REC_FIELDS)}
+    f = {name: rec[..., j] for j, name in enumerate(layout.REC_FIELDS)}
     px, py = f["x"] - f["target_x"], f["y"] - f["target_y"]
     nrm = np.hypot(f["cos_theta"], f["sin_theta"])  # 1 up to the reference integrator's tolerance
     c, s = f["cos_theta"] / nrm, f["sin_theta"] / nrm
@@ -29,10 +29,10 @@ def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
     dt_rec = pre.dt * pre.stride
     t = np.arange(n_rec) * dt_rec
     xt, yt, rho2 = reduced_from_recording(rec)
-    u = rec[..., engine.REC_FIELDS.index("u")]
-    zh = rec[..., engine.REC_FIELDS.index("zhat1"):engine.REC_FIELDS.index("zhat3") + 1]
-    met = np.full((n, engine.N_MET), np.nan)
-    status = np.full(n, engine.NOT_CONVERGED, dtype=np.int8)
+    u = rec[..., layout.REC_FIELDS.index("u")]
+    zh = rec[..., layout.REC_FIELDS.index("zhat1"):layout.REC_FIELDS.index("zhat3") + 1]
+    met = np.full((n, layout.N_MET), np.nan)
+    status = np.full(n, layout.NOT_CONVERGED, dtype=np.int8)
     umax = pre.veh[0, 0]
     for i in range(n):
         ok = np.isfinite(rec[i, :, :3]).all(axis=1)
@@ -44,15 +44,15 @@ def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
         last_out = t[out[-1]] if out.size else 0.0
         t_end = t[last]
         if last < n_rec - 1:
-            status[i] = engine.DIVERGED if np.isfinite(rec[i, last]).all() and rho[-1] > 1 else engine.NON_FINITE
+            status[i] = layout.DIVERGED if np.isfinite(rec[i, last]).all() and rho[-1] > 1 else layout.NON_FINITE
         elif t_end - last_out >= pre.hold:
-            status[i] = engine.CONVERGED
+            status[i] = layout.CONVERGED
         ui = u[i, :last]
         err = np.sqrt((zh[i, last, 0] - rho2[i, last]) ** 2 + (zh[i, last, 1] - xt[i, last]) ** 2
                       + (zh[i, last, 2] - yt[i, last]) ** 2) if pre.ek != 0 else np.nan
         sg = np.sign(ui[np.abs(ui) > 1e-12])
         win = t[: last + 1] >= pre.window_start
-        met[i] = (last_out if status[i] == engine.CONVERGED else np.nan, rad[-1],
+        met[i] = (last_out if status[i] == layout.CONVERGED else np.nan, rad[-1],
                   np.hypot(xt[i, last], yt[i, last] + pre.sigma), err,
                   np.abs(ui).max(initial=0.0), np.count_nonzero(np.diff(sg)),
                   dt_rec * np.count_nonzero(np.abs(ui) >= umax), dt_rec * np.sum(ui**2), np.nan, np.nan,

@@ -3,7 +3,7 @@
 Dimensions: ``run`` (one per initial condition) and ``time``. World positions are in metres;
 reduced-frame quantities are normalised by the loiter radius ``R`` (as in the paper's figures) and
 say so in their ``units`` attribute. Per-run outcomes: ``status`` (CF flag values, see
-:data:`loiter.engine.STATUS`) and the metrics of :data:`loiter.engine.MET_FIELDS`. Provenance in the
+:data:`loiter.engine.layout.STATUS`) and the metrics of :data:`loiter.engine.layout.MET_FIELDS`. Provenance in the
 global attributes: package version, the full scenario (TOML), seed, integrator.
 """
 
@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from . import __version__, engine
+from . import __version__
+from .engine import layout
 from ._io import atomic_write
 from .metrics import reduced_from_recording
 
@@ -26,7 +27,7 @@ _MET_UNITS = {"settle_time": ("s", "time"), "final_radius_error": ("m", "length"
               "steady_max_abs_radius_error": ("m", "length"), "t_end": ("s", "time"),
               "max_stiffness_dt": ("1", None), "dt_used": ("s", "time")}
 _MET_LONG = {"max_stiffness_dt": "largest |lambda|*dt seen (bound on the loop's local stiffness times the "
-                                 f"step; RK4 is flagged step_unstable above {engine.STEP_LIMIT:.4f})",
+                                 f"step; RK4 is flagged step_unstable above {layout.STEP_LIMIT:.4f})",
              "dt_used": "the RK4 step this run was integrated with (run.dt, or a halving of it after a "
                         "step_unstable run was re-run; NaN on the reference path)"}
 
@@ -36,7 +37,7 @@ def build_dataset(sc, pre, rec, met, status, integrator: str, extra: dict | None
     optional further ``(run, time)`` variables, ``{name: (values, units, long_name)}`` (a 6-DOF
     flight's roll, pitch, altitude, airspeed)."""
     norm = pre.norm
-    f = {name: rec[..., j] for j, name in enumerate(engine.REC_FIELDS)}
+    f = {name: rec[..., j] for j, name in enumerate(layout.REC_FIELDS)}
     n, n_rec = rec.shape[:2]
     t_n = np.arange(n_rec) * pre.dt * pre.stride
     xt, yt, rho2 = reduced_from_recording(rec)
@@ -66,8 +67,8 @@ def build_dataset(sc, pre, rec, met, status, integrator: str, extra: dict | None
             "reduced_dist": (dims, np.hypot(xt, yt + pre.sigma),
                              {"units": "R", "long_name": "distance to the loiter point in the reduced plane"}),
             "status": (("run",), status.astype(np.int8),
-                       {"flag_values": np.array(list(engine.STATUS), np.int8),
-                        "flag_meanings": " ".join(engine.STATUS.values())}),
+                       {"flag_values": np.array(list(layout.STATUS), np.int8),
+                        "flag_meanings": " ".join(layout.STATUS.values())}),
         },
         coords={"run": np.arange(n), "time": ("time", t_n * norm.time, {"units": "s"}),
                 "time_norm": ("time", t_n, {"units": "R/v", "long_name": "normalised time"}),
@@ -75,7 +76,7 @@ def build_dataset(sc, pre, rec, met, status, integrator: str, extra: dict | None
     )
     for name, (values, units, long_name) in (extra or {}).items():
         ds[name] = (dims, values, {"units": units, "long_name": long_name})
-    for j, name in enumerate(engine.MET_FIELDS):
+    for j, name in enumerate(layout.MET_FIELDS):
         unit, dim = _MET_UNITS[name]
         scale = {"time": norm.time, "length": norm.length, None: 1.0}[dim]
         ds[name] = ("run", met[:, j] * scale, {"units": unit, **({"long_name": _MET_LONG[name]}
@@ -100,7 +101,7 @@ def build_dataset(sc, pre, rec, met, status, integrator: str, extra: dict | None
 
 def status_names(ds: xr.Dataset) -> list[str]:
     """The per-run status as strings."""
-    return [engine.STATUS[int(c)] for c in ds["status"].values]
+    return [layout.STATUS[int(c)] for c in ds["status"].values]
 
 
 def write_netcdf(ds: xr.Dataset, path: str | Path) -> Path:

@@ -35,6 +35,7 @@ from .units import Normalisation
 SQUARED_RANGE, RANGE, SLANT_RANGE = 0, 1, 2
 KINDS = {"squared_range": SQUARED_RANGE, "range": RANGE, "slant_range": SLANT_RANGE}
 N_PARAMS = 8
+I_CONTINUOUS = 0  # column of the continuous-measurement flag (1.0: continuous and exact) in the packed row
 I_LATENCY = 7  # column of the latency (whole sample periods) in the packed row
 
 

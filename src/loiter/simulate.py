@@ -132,7 +132,7 @@ def _explain_custom_failures(pre: Prepared, status: np.ndarray, met: np.ndarray)
     n_rec = p.n_steps // p.stride + 1
     rec, met1, st = np.full((1, n_rec, engine.N_REC), np.nan), np.full((1, engine.N_MET), np.nan), np.zeros(1, np.int8)
     try:
-        kernel(*p.args(pre.y0[i:i + 1], np.array([i], dtype=np.int64)), rec, met1, st)
+        kernel(p.args(pre.y0[i:i + 1], np.array([i], dtype=np.int64)), rec, met1, st)
     except CustomLawError as exc:
         raise CustomLawError(f"{exc} (run {i}; {bad.size} of {status.size} runs ended non_finite)") from exc.__cause__
 
@@ -232,11 +232,22 @@ class Prepared:
         h.tick = 2 * self.tick
         return h
 
-    def args(self, y0, run_ids):
-        return (y0, run_ids, np.uint64(self.seed), self.veh, self.tk, self.tp, self.wind, self.sp,
-                self.ek, self.ep, self.lk, self.lp, self.sigma, self.dt, self.n_steps, self.tick,
-                self.stride, self.tol, self.hold, self.window_start,
-                float(self.scenario.run.divergence_radius), False)
+    def args(self, y0, run_ids, rows: dict | None = None, **fields) -> engine.RunArgs:
+        """The engine's packed argument (:class:`loiter.engine.RunArgs`) for the runs with initial states
+        ``y0`` and global ids ``run_ids``: this prepared scenario's parameter rows (or ``rows``, by
+        name: per-run rows of a sweep) and fields; ``fields`` overrides any of them by name
+        (``tol=``, ``hold=``, ``stride=``, ``early_stop=``)."""
+        base = dict(y0=y0, run_ids=run_ids, seed=self.seed, veh=self.veh, tk=self.tk, tp=self.tp, wind=self.wind,
+                    sp=self.sp, ek=self.ek, ep=self.ep, lk=self.lk, lp=self.lp, sigma=self.sigma, dt=self.dt,
+                    n_steps=self.n_steps, tick=self.tick, stride=self.stride, tol=self.tol, hold=self.hold,
+                    window_start=self.window_start, div_radius=float(self.scenario.run.divergence_radius),
+                    early_stop=False)
+        base.update(rows or {})
+        unknown = set(fields) - set(base)
+        if unknown:
+            raise TypeError(f"Prepared.args: unknown field(s) {sorted(unknown)}")
+        base.update(fields)
+        return engine.run_args(**base)
 
 
 def initial_states(sc: Scenario, law) -> np.ndarray:
@@ -251,7 +262,7 @@ def initial_states(sc: Scenario, law) -> np.ndarray:
     y0[:, engine.IS] = np.sin(head)
     tk, tp = sc.target.pack(norm)
     xT, yT, _, _ = target_state(tk, tp, 0.0)
-    px, py = y0[:, 0] - xT, y0[:, 1] - yT
+    px, py = y0[:, engine.IX] - xT, y0[:, engine.IY] - yT
     c, s = np.cos(head), np.sin(head)
     xt, yt = c * px + s * py, -s * px + c * py
     est = sc.estimate
@@ -315,20 +326,18 @@ def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str
     met = np.full((n, engine.N_MET), np.nan)
     status = np.zeros(n, dtype=np.int8)
     if integrator == "rk4":
-        kernel(*pre.args(pre.y0, run_ids), rec, met, status)
+        kernel(pre.args(pre.y0, run_ids), rec, met, status)
 
         def rerun(p, ids):
             r, m, st = rec[ids], met[ids], status[ids]
-            kernel(*p.args(pre.y0[ids], run_ids[ids]), r, m, st)
+            kernel(p.args(pre.y0[ids], run_ids[ids]), r, m, st)
             rec[ids], met[ids], status[ids] = r, m, st
 
         rerun_step_unstable(pre, status, rerun, sc.name)
         _explain_custom_failures(pre, status, met)
     else:
+        args = pre.args(pre.y0, run_ids)
         for i in range(n):
-            rec[i] = engine.run_reference(pre.y0[i], i, np.uint64(pre.seed), pre.veh[0], pre.tk, pre.tp[0],
-                                          pre.wind[0], pre.sp[0], pre.ek, pre.ep[0], pre.lk, pre.lp[0],
-                                          pre.dt, pre.n_steps, pre.tick, pre.stride, sc.run.rtol,
-                                          sc.run.atol, derivative_fn=deriv)
+            rec[i] = engine.run_reference(args, i, sc.run.rtol, sc.run.atol, derivative_fn=deriv)
         met, status = metrics.from_recording(rec, pre)
     return build_dataset(sc, pre, rec, met, status, integrator)

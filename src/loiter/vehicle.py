@@ -23,6 +23,8 @@ from .units import G0, Normalisation
 SERVO_TIME_CONSTANT = 0.1  # [s], used when only a rate limit is given
 MIN_TIME_CONSTANT = 1e-6  # [s], the shortest turn lag accepted (0 is no lag)
 N_PARAMS = 4
+#: columns of the packed row (see :meth:`Vehicle.pack`): turn limit umax, turn time constant τ
+I_UMAX, I_TAU = 0, 1
 
 
 class Vehicle(Frozen):

@@ -22,6 +22,7 @@ from ._jit import jit
 from .units import Normalisation
 
 N_PARAMS = 4
+I_VX, I_VY = 0, 1  # columns of the steady wind velocity in the packed row
 
 
 class Wind(Frozen):

@@ -16,7 +16,8 @@ import numpy as np
 import xarray as xr
 from pydantic import Field, field_validator
 
-from .. import engine
+from ..engine import layout
+from ..engine.kernels import FIXED_KINDS_MIN_WORK
 from .._config import Frozen
 from ..batch import Batch
 from ..scenario import Scenario, scenario_from_dict
@@ -75,10 +76,10 @@ class BasinSpec(Frozen):
         alpha, xt0, yt0 = self.runs(ids)
         batch = Batch(self.scenario, xt0, yt0, fields={"observer.alpha": alpha}, run_ids=ids)
         # the kernel is chosen for the whole sweep, not the chunk (the numbers are the same either way)
-        met, status = batch.run(fixed_kinds=self.n_runs * batch.pre.n_steps >= engine.FIXED_KINDS_MIN_WORK)
+        met, status = batch.run(fixed_kinds=self.n_runs * batch.pre.n_steps >= FIXED_KINDS_MIN_WORK)
         data = {"status": ("run", status)}  # the engine's metrics are normalised (R, R/v)
         for name in _KEEP:
-            data[name] = ("run", met[:, engine.MET_FIELDS.index(name)])
+            data[name] = ("run", met[:, layout.MET_FIELDS.index(name)])
         return xr.Dataset(data, coords={"run": ids, "alpha": ("run", alpha), "xt0": ("run", xt0),
                                         "yt0": ("run", yt0)})
 
@@ -90,12 +91,12 @@ class BasinSpec(Frozen):
         dims = ("alpha", "yt0", "xt0")
         status = ds["status"].values.reshape(shape)
         out["status"] = (dims, status, ds["status"].attrs)
-        out["converged"] = (dims, status == engine.CONVERGED)
+        out["converged"] = (dims, status == layout.CONVERGED)
         for name in _KEEP:
             out[name] = (dims, ds[name].values.reshape(shape), {"units": "R/v" if "time" in name or name in ("t_end", "dt_used") else "R"})
         conv = out["converged"]
         out["basin_fraction"] = ("alpha", conv.mean(dim=("yt0", "xt0")).values)
-        st = np.where(status == engine.CONVERGED, out["settle_time"].values, np.nan)
+        st = np.where(status == layout.CONVERGED, out["settle_time"].values, np.nan)
         out["median_settle_time"] = ("alpha", np.array([np.nanmedian(s) if np.isfinite(s).any() else np.nan
                                                         for s in st]), {"units": "R/v"})
         out.attrs.update({"extent": self.extent, "horizon_norm": self.horizon_norm, "tolerance": self.tolerance,

@@ -54,7 +54,8 @@ import numpy as np
 import xarray as xr
 from pydantic import Field, field_validator, model_validator
 
-from .. import __version__, engine
+from .. import __version__
+from ..engine import layout
 from .._config import Frozen, Length, build, read_toml
 from ..batch import Batch
 from ..errors import ConfigError
@@ -70,7 +71,7 @@ SUMMARY_FIELDS = ("failed", "settle_time_median", "settle_time_p90", "capture_fa
                   "capture_time_median", "steady_mean_error", "steady_max_error", "steady_worst_error",
                   "u_rms_ratio", "saturated_fraction", "sign_changes_per_min", "diverged")
 
-_M = {name: i for i, name in enumerate(engine.MET_FIELDS)}
+_M = {name: i for i, name in enumerate(layout.MET_FIELDS)}
 
 
 # --- the suite file -------------------------------------------------------------------------------
@@ -448,7 +449,7 @@ def _run_cell(cell: _Cell, suite: CompareSuite, entry: ScenarioEntry, n: int) ->
 
 
 _RUN_ATTRS = {
-    "status": {"long_name": f"run status at the tolerance ({', '.join(f'{k}: {v}' for k, v in engine.STATUS.items())})"},
+    "status": {"long_name": f"run status at the tolerance ({', '.join(f'{k}: {v}' for k, v in layout.STATUS.items())})"},
     "settle_time": {"units": "s", "long_name": "time from which the run stays within tolerance (NaN: never)"},
     "capture_status": {"long_name": "run status at the capture tolerance"},
     "capture_time": {"units": "s", "long_name": "time from which the run stays within the capture tolerance"},
@@ -483,10 +484,10 @@ _SUMMARY_ATTRS = {
 
 def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
     st = runs["status"]
-    ok = st == engine.CONVERGED
-    finished = (st == engine.CONVERGED) | (st == engine.NOT_CONVERGED)
+    ok = st == layout.CONVERGED
+    finished = (st == layout.CONVERGED) | (st == layout.NOT_CONVERGED)
     settle = np.where(ok, runs["settle_time"], np.inf)
-    capture = np.where(runs["capture_status"] == engine.CONVERGED, runs["capture_time"], np.inf)
+    capture = np.where(runs["capture_status"] == layout.CONVERGED, runs["capture_time"], np.inf)
 
     def over(name, fn):
         vals = runs[name][finished]
@@ -497,7 +498,7 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
         "failed": float(1.0 - ok.mean()),
         "settle_time_median": _quantile_inf(settle, 0.5),
         "settle_time_p90": _quantile_inf(settle, 0.9),
-        "capture_failed": float(1.0 - (runs["capture_status"] == engine.CONVERGED).mean()),
+        "capture_failed": float(1.0 - (runs["capture_status"] == layout.CONVERGED).mean()),
         "capture_time_median": _quantile_inf(capture, 0.5),
         "steady_mean_error": over("steady_mean_error", np.median),
         "steady_max_error": over("steady_max_error", np.median),

@@ -37,7 +37,8 @@ import time
 import numpy as np
 import xarray as xr
 
-from .. import __version__, engine
+from .. import __version__
+from ..engine import layout
 from ..batch import Batch
 from ..scenario import Scenario
 from ..synthesis import min_time
@@ -106,8 +107,8 @@ def _quantile(x: np.ndarray, q: float) -> float:
 
 def _fly(sc: Scenario, x: np.ndarray, y: np.ndarray, tol: float | None = None):
     met, status = Batch(sc, x, y).run(early_stop=True, hold=2.0 * math.pi, tol=tol)
-    settle = np.where(status == engine.CONVERGED, met[:, 0], np.nan)
-    switches = met[:, engine.MET_FIELDS.index("sign_changes")] / met[:, engine.MET_FIELDS.index("t_end")]
+    settle = np.where(status == layout.CONVERGED, met[:, 0], np.nan)
+    switches = met[:, layout.MET_FIELDS.index("sign_changes")] / met[:, layout.MET_FIELDS.index("t_end")]
     return settle, status, switches
 
 

@@ -29,7 +29,8 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, Field, model_validator
 
-from .. import engine
+from ..engine import layout
+from ..engine.kernels import FIXED_KINDS_MIN_WORK
 from .._config import Frozen
 from ..batch import Batch
 from ..errors import ConfigError
@@ -278,22 +279,22 @@ class MonteCarloSpec(Frozen):
         batch = Batch(self.scenario, tab["xt0"], tab["yt0"], fields=fields, run_ids=ids)
         # the kernel is chosen for the whole sweep, not the chunk (the numbers are the same either way)
         met, status = batch.run(early_stop=False,
-                                fixed_kinds=self.runs * batch.pre.n_steps >= engine.FIXED_KINDS_MIN_WORK)
+                                fixed_kinds=self.runs * batch.pre.n_steps >= FIXED_KINDS_MIN_WORK)
         R, T = batch.pre.norm.length, batch.pre.norm.time
         data = {"status": ("run", status),
-                "settle_time": ("run", met[:, engine.MET_FIELDS.index("settle_time")] * T, {"units": "s"}),
-                "steady_mean_error": ("run", met[:, engine.MET_FIELDS.index("steady_mean_abs_radius_error")] * R,
+                "settle_time": ("run", met[:, layout.MET_FIELDS.index("settle_time")] * T, {"units": "s"}),
+                "steady_mean_error": ("run", met[:, layout.MET_FIELDS.index("steady_mean_abs_radius_error")] * R,
                                       {"units": "m"}),
-                "steady_max_error": ("run", met[:, engine.MET_FIELDS.index("steady_max_abs_radius_error")] * R,
+                "steady_max_error": ("run", met[:, layout.MET_FIELDS.index("steady_max_abs_radius_error")] * R,
                                      {"units": "m"}),
-                "final_err_norm": ("run", met[:, engine.MET_FIELDS.index("final_err_norm")]),
-                "dt_used": ("run", met[:, engine.MET_FIELDS.index("dt_used")] * T, {"units": "s"})}
+                "final_err_norm": ("run", met[:, layout.MET_FIELDS.index("final_err_norm")]),
+                "dt_used": ("run", met[:, layout.MET_FIELDS.index("dt_used")] * T, {"units": "s"})}
         coords = {"run": ids, **{k: ("run", v) for k, v in tab.items()}}
         return xr.Dataset(data, coords=coords)
 
     def finalize(self, ds: xr.Dataset) -> xr.Dataset:
         q = np.asarray(QUANTILES)
-        conv = ds["status"].values == engine.CONVERGED
+        conv = ds["status"].values == layout.CONVERGED
         st = np.where(conv, ds["settle_time"].values, np.nan)
         ds = ds.assign_coords(quantile=q)
         ds["converged_fraction"] = conv.mean()

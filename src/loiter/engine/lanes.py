@@ -1,0 +1,396 @@
+"""The lanes of one group of runs: RK4 for up to :data:`.layout.LANES` runs side by side.
+
+A thread integrates a group of runs in lanes: the time loop is outside, the loop over lanes inside
+(the compiler vectorises it), finished lanes are refilled from the group's queue. Every per-lane
+number lives in one workspace ``W`` (rows × LANES, flattened row-major; the rows are in
+:mod:`.layout`): a single array with compile-time row offsets lets the compiler prove that lanes
+do not overlap. ``W[at(R_X, l)]`` is lane ``l``'s entry of row ``R_X``.
+
+One RK4 step of a lane is four stage functions, each run over all lanes before the next: a stage
+is a chain of dependent operations (the law's exponential and divisions), and short loop bodies
+let the processor overlap the chains of successive vectors of lanes (1.4x over one function per
+step). Stages pass k1..k3 and the stage state through ``W``; the numbers are those of one function.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba.core import types as nbtypes
+from numba.core.imputils import impl_ret_borrowed
+from numba.extending import intrinsic, overload
+from numba.np.arrayobj import make_array, populate_array
+
+from .. import observers, sensor, targets, vehicle
+from .. import wind as wind_model
+from .._jit import jit
+from ..guidance import base as law_base
+from ..targets import target_state
+from .layout import (B_K1, B_K2, B_K3, B_Y, B_YOLD, B_YS, CONVERGED, DIVERGED, GO, IC, IE, IS, ITH, IW, IX, IY,
+                     LANES, MET_DROPPED, MET_DT_USED, MET_EFFORT, MET_FINAL_ERR_NORM, MET_FINAL_RADIUS_ERROR,
+                     MET_FINAL_REDUCED_DISTANCE, MET_MAX_ABS_U, MET_MAX_STIFFNESS_DT, MET_OUTLIERS,
+                     MET_SATURATED_TIME, MET_SETTLE_TIME, MET_SIGN_CHANGES, MET_STEADY_MAX, MET_STEADY_MEAN,
+                     MET_T_END, NON_FINITE, NOT_CONVERGED, R_CODE, R_EFFORT, R_EP, R_FLAG, R_GX, R_GY, R_LAM,
+                     R_LAST_OUT, R_LP, R_MAXU, R_NDROP, R_NEXT_REC, R_NEXT_TICK, R_NOUT, R_NSIGN, R_REC, R_RHO2,
+                     R_RUN, R_SAT, R_SHELD, R_SIGN_PREV, R_SP, R_STEP, R_TICK, R_TP, R_U, R_VEH, R_WIND, R_WMAX,
+                     R_WN, R_WSUM, R_XT, R_YT, REC_COS, REC_S, REC_SIN, REC_TARGET_X, REC_TARGET_Y, REC_THETA,
+                     REC_U, REC_W, REC_X, REC_Y, REC_ZHAT1, REC_ZHAT2, REC_ZHAT3, STEP_LIMIT, STEP_UNSTABLE, at,
+                     ring_row, state_row)
+from .rhs import rhs, tick_update
+from .tuples import axpy, finite, load, rk4_sum, store
+
+
+@intrinsic
+def _strided_view(typingctx, arr, start, n, step):
+    """``arr[start:start + n*step:step]`` without the bounds clamping of a slice (the caller
+    guarantees the range): its address is then an affine function of ``start``, which lets the
+    compiler vectorise a loop over lanes that reads parameters through such views."""
+    rettype = nbtypes.Array(arr.dtype, 1, "A")
+    sig = rettype(arr, start, n, step)
+
+    def codegen(context, builder, signature, args):
+        src = make_array(signature.args[0])(context, builder, args[0])
+        dst = make_array(rettype)(context, builder)
+        itemsize = context.get_constant(nbtypes.intp, context.get_abi_sizeof(context.get_data_type(arr.dtype)))
+        populate_array(dst, data=builder.gep(src.data, [args[1]]), shape=[args[2]],
+                       strides=[builder.mul(args[3], itemsize)], itemsize=itemsize, meminfo=src.meminfo,
+                       parent=src.parent)
+        return impl_ret_borrowed(context, builder, rettype, dst._getvalue())
+
+    return sig, codegen
+
+
+def _col(W, row, n, l):
+    """Lane ``l``'s column of the ``n`` rows of ``W`` from ``row`` (a strided view)."""
+    return W[row * LANES + l:(row + n) * LANES:LANES]
+
+
+@overload(_col, inline="always", jit_options={"_nrt": True})
+def _col_compiled(W, row, n, l):
+    def impl(W, row, n, l):
+        return _strided_view(W, row * LANES + l, n, LANES)
+
+    return impl
+
+
+def _params(W, l):
+    """Lane ``l``'s parameter rows ``(veh, tp, wind, ep, lp)`` (views)."""
+    return (_col(W, R_VEH, vehicle.N_PARAMS, l), _col(W, R_TP, targets.N_PARAMS, l),
+            _col(W, R_WIND, wind_model.N_PARAMS, l), _col(W, R_EP, observers.N_PARAMS, l),
+            _col(W, R_LP, law_base.N_PARAMS, l))
+
+
+@overload(_params, inline="always", jit_options={"_nrt": True})
+def _params_compiled(W, l):
+    def impl(W, l):
+        return (_strided_view(W, R_VEH * LANES + l, vehicle.N_PARAMS, LANES),
+                _strided_view(W, R_TP * LANES + l, targets.N_PARAMS, LANES),
+                _strided_view(W, R_WIND * LANES + l, wind_model.N_PARAMS, LANES),
+                _strided_view(W, R_EP * LANES + l, observers.N_PARAMS, LANES),
+                _strided_view(W, R_LP * LANES + l, law_base.N_PARAMS, LANES))
+
+    return impl
+
+
+def _ring(W, ring, n_ring, l):
+    """Lane ``l``'s latency ring from row ``ring``: the samples and whether each arrived (1.0) or not."""
+    return _col(W, ring, n_ring, l), _col(W, ring + n_ring, n_ring, l)
+
+
+@overload(_ring, inline="always", jit_options={"_nrt": True})
+def _ring_compiled(W, ring, n_ring, l):
+    def impl(W, ring, n_ring, l):
+        return _strided_view(W, ring * LANES + l, n_ring, LANES), _strided_view(
+            W, (ring + n_ring) * LANES + l, n_ring, LANES)
+
+    return impl
+
+
+@jit
+def _held(W, l):
+    """Lane ``l``'s held inputs of the step: ``(s_held, continuous, gx, gy)``."""
+    return (W[at(R_SHELD, l)], W[at(R_SP + sensor.I_CONTINUOUS, l)] > 0.5, W[at(R_GX, l)], W[at(R_GY, l)])
+
+
+@jit
+def stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2):
+    """Stage 1 of lane ``l``'s step: ``k1`` at the step's start, and the per-step metrics (branch-free)."""
+    width = len(zeros)
+    dt = a.dt
+    veh, tp, wind, ep, lp = _params(W, l)
+    ns = IE + observers.n_states(ek)
+    y = load(W, at(state_row(B_Y, width), l), LANES, ns)
+    step = W[at(R_STEP, l)]
+    t = step * dt
+    s_held, cont, gx, gy = _held(W, l)
+    k1, u, xt, yt, rho2, lam = rhs(t, y, s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)
+    div = rho2 > div2
+    inside = lo2 <= rho2 <= hi2 and a.sigma * yt < 0.0
+    last_out = W[at(R_LAST_OUT, l)] if (inside or div) else t
+    win = t >= a.window_start and not div
+    ae = abs(math.sqrt(rho2) - 1.0)
+    end = step == a.n_steps
+    stop = a.early_stop and t - last_out >= a.hold
+    go = not (div or end or stop)
+    au = abs(u)
+    W[at(R_LAST_OUT, l)] = last_out
+    lam_max = W[at(R_LAM, l)]
+    W[at(R_LAM, l)] = lam if lam > lam_max else lam_max  # a NaN never wins
+    W[at(R_WSUM, l)] += ae if win else 0.0
+    wmax = W[at(R_WMAX, l)]
+    W[at(R_WMAX, l)] = max(wmax, ae) if win else wmax
+    W[at(R_WN, l)] += 1.0 if win else 0.0
+    maxu = W[at(R_MAXU, l)]
+    W[at(R_MAXU, l)] = max(maxu, au) if go else maxu
+    W[at(R_SAT, l)] += dt if (go and au >= veh[vehicle.I_UMAX]) else 0.0
+    W[at(R_EFFORT, l)] += u * u * dt if go else 0.0
+    sg = 1.0 if u > 0 else -1.0
+    counts = go and au > 1e-12
+    sign_prev = W[at(R_SIGN_PREV, l)]
+    W[at(R_NSIGN, l)] += 1.0 if (counts and sign_prev != 0.0 and sg != sign_prev) else 0.0
+    W[at(R_SIGN_PREV, l)] = sg if counts else sign_prev
+    W[at(R_U, l)] = u
+    W[at(R_XT, l)] = xt
+    W[at(R_YT, l)] = yt
+    W[at(R_RHO2, l)] = rho2
+    W[at(R_CODE, l)] = DIVERGED if div else (NOT_CONVERGED if (end or stop) else GO)
+    store(W, at(state_row(B_YOLD, width), l), LANES, y, ns)
+    store(W, at(state_row(B_K1, width), l), LANES, k1, ns)
+    store(W, at(state_row(B_YS, width), l), LANES, axpy(y, 0.5 * dt, k1, ns), ns)
+
+
+@jit
+def stage(l, W, a, zeros, block_k, t_offset, c, tk, ek, lk):
+    """Stage 2 or 3: ``k`` at ``t + t_offset`` (from the stage state) into the block ``block_k``; the
+    next stage state ``y + c k``. The measurement and the gust are held over the step."""
+    width = len(zeros)
+    veh, tp, wind, ep, lp = _params(W, l)
+    ns = IE + observers.n_states(ek)
+    t = W[at(R_STEP, l)] * a.dt
+    s_held, cont, gx, gy = _held(W, l)
+    k = rhs(t + t_offset, load(W, at(state_row(B_YS, width), l), LANES, ns), s_held, cont, gx, gy, veh, tk, tp,
+            wind, ek, ep, lk, lp)[0]
+    store(W, at(state_row(block_k, width), l), LANES, k, ns)
+    store(W, at(state_row(B_YS, width), l), LANES,
+          axpy(load(W, at(state_row(B_YOLD, width), l), LANES, ns), c, k, ns), ns)
+
+
+@jit
+def stage4(l, W, a, zeros, tk, ek, lk):
+    """Stage 4: ``k4``, the RK4 sum into the state, the heading renormalised, the lane's code and
+    whether it needs attention (a recording, a clock tick, a finished run)."""
+    width = len(zeros)
+    dt = a.dt
+    veh, tp, wind, ep, lp = _params(W, l)
+    ns = IE + observers.n_states(ek)
+    step = W[at(R_STEP, l)]
+    s_held, cont, gx, gy = _held(W, l)
+    k4 = rhs((step * dt) + dt, load(W, at(state_row(B_YS, width), l), LANES, ns), s_held, cont, gx, gy, veh, tk,
+             tp, wind, ek, ep, lk, lp)[0]
+    yn = rk4_sum(load(W, at(state_row(B_YOLD, width), l), LANES, ns), dt / 6.0,
+                 load(W, at(state_row(B_K1, width), l), LANES, ns), load(W, at(state_row(B_K2, width), l), LANES, ns),
+                 load(W, at(state_row(B_K3, width), l), LANES, ns), k4, ns)
+    # keep the heading vector on the unit circle (a projection: RK4's order is kept)
+    nrm = 1.0 / math.sqrt(yn[IC] * yn[IC] + yn[IS] * yn[IS])
+    ok = finite(yn, ns) and math.isfinite(nrm)
+    r_y = state_row(B_Y, width)
+    store(W, at(r_y, l), LANES, yn, ns)
+    W[at(r_y + IC, l)] = yn[IC] * nrm
+    W[at(r_y + IS, l)] = yn[IS] * nrm
+    code = W[at(R_CODE, l)]
+    code = NON_FINITE if (code == GO and not ok) else code
+    W[at(R_CODE, l)] = code
+    W[at(R_STEP, l)] = step + 1.0
+    rec_due = step == W[at(R_NEXT_REC, l)] and code != DIVERGED
+    tick_due = step + 1.0 == W[at(R_NEXT_TICK, l)]
+    W[at(R_FLAG, l)] = 1.0 if (code != GO or rec_due or tick_due) else 0.0
+
+
+@jit
+def _tick(l, W, a, zeros, k, t, row_y, rid, tk, n_ring):
+    """Clock tick ``k`` of lane ``l`` at time ``t`` on the state stored from row ``row_y``."""
+    width = len(zeros)
+    y = load(W, at(row_y, l), LANES, width)
+    ring, ring_ok = _ring(W, ring_row(width), n_ring, l)
+    s_held, gx, gy, dr, ou = tick_update(k, t, y, _col(W, R_SP, sensor.N_PARAMS, l), tk,
+                                         _col(W, R_TP, targets.N_PARAMS, l), _col(W, R_WIND, wind_model.N_PARAMS, l),
+                                         a.tick * a.dt, a.seed, rid, ring, ring_ok, W[at(R_SHELD, l)],
+                                         W[at(R_GX, l)], W[at(R_GY, l)])
+    W[at(R_SHELD, l)] = s_held
+    W[at(R_GX, l)] = gx
+    W[at(R_GY, l)] = gy
+    W[at(R_NDROP, l)] += dr
+    W[at(R_NOUT, l)] += ou
+    W[at(R_TICK, l)] = k + 1
+
+
+@jit(hot=False)
+def _row(a, i):
+    """Row ``i`` of a parameter array (one row per run, or one row for all)."""
+    return a[i] if a.shape[0] > 1 else a[0]
+
+
+@jit
+def _load_run(l, i, W, n_rows, a, zeros, ns, tk, ek):
+    """Put run ``i`` into lane ``l`` at step 0 and take its first clock tick."""
+    width = len(zeros)
+    r_y = state_row(B_Y, width)
+    for r in range(n_rows):
+        W[at(r, l)] = 0.0
+    for m in range(ns):
+        W[at(r_y + m, l)] = a.y0[i, m]
+    for row, rows, n in ((R_VEH, a.veh, vehicle.N_PARAMS), (R_TP, a.tp, targets.N_PARAMS),
+                         (R_WIND, a.wind, wind_model.N_PARAMS), (R_SP, a.sp, sensor.N_PARAMS),
+                         (R_EP, a.ep, observers.N_PARAMS), (R_LP, a.lp, law_base.N_PARAMS)):
+        src = rows[i] if rows.shape[0] > 1 else rows[0]
+        for m in range(min(n, src.shape[0])):
+            W[at(row + m, l)] = src[m]
+    # until the first (delayed) sample arrives the observer is given its own prediction of ρ²
+    y = load(W, at(r_y, l), LANES, width)
+    W[at(R_SHELD, l)] = observers.estimate(ek, _col(W, R_EP, observers.N_PARAMS, l), y[IE:], 0.0, 0.0,
+                                           0.0)[0] if ns > IE else 0.0
+    W[at(R_RUN, l)] = i
+    W[at(R_NEXT_TICK, l)] = a.tick
+    W[at(R_CODE, l)] = GO
+    lat = int(W[at(R_SP + sensor.I_LATENCY, l)])
+    _tick(l, W, a, zeros, 0, 0.0, r_y, a.run_ids[i], tk, lat + 1)
+
+
+@jit
+def _record(l, W, a, zeros, t, tk, ek, rec):
+    """Write lane ``l``'s recording at time ``t`` (the state at the start of the step)."""
+    width = len(zeros)
+    i = int(W[at(R_RUN, l)])
+    j = int(W[at(R_REC, l)])
+    y = load(W, at(state_row(B_YOLD, width), l), LANES, width)
+    u = W[at(R_U, l)]
+    rho2 = W[at(R_RHO2, l)]
+    umax = W[at(R_VEH + vehicle.I_UMAX, l)]
+    lag = W[at(R_VEH + vehicle.I_TAU, l)] > 0.0
+    xT, yT, _, _ = target_state(tk, _col(W, R_TP, targets.N_PARAMS, l), t)
+    z1, z2, z3 = observers.estimate(ek, _col(W, R_EP, observers.N_PARAMS, l), y[IE:], rho2, W[at(R_XT, l)],
+                                    W[at(R_YT, l)])
+    rec[i, j, REC_X] = y[IX]
+    rec[i, j, REC_Y] = y[IY]
+    rec[i, j, REC_THETA] = y[ITH]
+    rec[i, j, REC_W] = y[IW] if lag else min(max(u, -umax), umax)
+    rec[i, j, REC_TARGET_X] = xT
+    rec[i, j, REC_TARGET_Y] = yT
+    rec[i, j, REC_ZHAT1] = z1
+    rec[i, j, REC_ZHAT2] = z2
+    rec[i, j, REC_ZHAT3] = z3
+    rec[i, j, REC_U] = u
+    rec[i, j, REC_S] = rho2 if W[at(R_SP + sensor.I_CONTINUOUS, l)] > 0.5 else W[at(R_SHELD, l)]
+    rec[i, j, REC_COS] = y[IC]
+    rec[i, j, REC_SIN] = y[IS]
+    W[at(R_REC, l)] = j + 1
+    W[at(R_NEXT_REC, l)] += a.stride
+
+
+@jit
+def _finish(l, W, a, zeros, t, code, row_y, ek, ns, met, status):
+    """Write lane ``l``'s metrics and status; ``row_y``: the first row of the state the run ends on."""
+    width = len(zeros)
+    dt = a.dt
+    i = int(W[at(R_RUN, l)])
+    last_out = W[at(R_LAST_OUT, l)]
+    if code == NOT_CONVERGED and t - last_out >= a.hold:
+        code = CONVERGED
+    lam_dt = W[at(R_LAM, l)] * dt
+    if lam_dt > STEP_LIMIT:
+        code = STEP_UNSTABLE
+    rho2 = W[at(R_RHO2, l)]
+    xt = W[at(R_XT, l)]
+    yt = W[at(R_YT, l)]
+    status[i] = code
+    met[i, MET_SETTLE_TIME] = last_out if code == CONVERGED else math.nan
+    met[i, MET_FINAL_RADIUS_ERROR] = math.sqrt(rho2) - 1.0
+    met[i, MET_FINAL_REDUCED_DISTANCE] = math.sqrt(xt * xt + (yt + a.sigma) ** 2)
+    if ns > IE:
+        y = load(W, at(row_y, l), LANES, width)
+        z1, z2, z3 = observers.estimate(ek, _col(W, R_EP, observers.N_PARAMS, l), y[IE:], rho2, xt, yt)
+        met[i, MET_FINAL_ERR_NORM] = math.sqrt((z1 - rho2) ** 2 + (z2 - xt) ** 2 + (z3 - yt) ** 2)
+    met[i, MET_MAX_ABS_U] = W[at(R_MAXU, l)]
+    met[i, MET_SIGN_CHANGES] = W[at(R_NSIGN, l)]
+    met[i, MET_SATURATED_TIME] = W[at(R_SAT, l)]
+    met[i, MET_EFFORT] = W[at(R_EFFORT, l)]
+    met[i, MET_DROPPED] = W[at(R_NDROP, l)]
+    met[i, MET_OUTLIERS] = W[at(R_NOUT, l)]
+    wn = W[at(R_WN, l)]
+    met[i, MET_STEADY_MEAN] = W[at(R_WSUM, l)] / wn if wn > 0 else math.nan
+    met[i, MET_STEADY_MAX] = W[at(R_WMAX, l)] if wn > 0 else math.nan
+    met[i, MET_T_END] = t
+    met[i, MET_MAX_STIFFNESS_DT] = lam_dt
+    met[i, MET_DT_USED] = dt
+
+
+@jit
+def _move_lane(src, dst, W, n_rows):
+    """Move lane ``src`` into lane ``dst``."""
+    for r in range(n_rows):
+        W[at(r, dst)] = W[at(r, src)]
+
+
+@jit(hot=False)
+def workspace(r0, r1, a, zeros):
+    """The lane workspace for runs ``r0 .. r1-1`` (its ring rows fit their longest latency)."""
+    n_ring = 1
+    for i in range(r0, r1):
+        n_ring = max(n_ring, int(_row(a.sp, i)[sensor.I_LATENCY]) + 1)
+    return np.zeros((ring_row(len(zeros)) + 2 * n_ring) * LANES)
+
+
+@jit
+def run_group(W, r0, r1, a, zeros, tk, ek, lk, rec, met, status):
+    """Integrate runs ``r0 .. r1-1`` of ``a`` (:class:`.layout.RunArgs`) in the lanes of one thread,
+    workspace ``W``, for the component kinds ``tk, ek, lk``. ``zeros``: a tuple whose length (part of
+    its type, so a compile-time constant) is the state width (see :mod:`.kernels`)."""
+    width = len(zeros)
+    dt = a.dt
+    ns = IE + observers.n_states(ek)
+    n_rows = W.shape[0] // LANES
+    lo2 = (1.0 - a.tol) ** 2
+    hi2 = (1.0 + a.tol) ** 2
+    div2 = a.div_radius * a.div_radius
+    r_y = state_row(B_Y, width)
+    r_yold = state_row(B_YOLD, width)
+    nl = 0
+    nxt = r0
+    while nl < LANES and nxt < r1:
+        _load_run(nl, nxt, W, n_rows, a, zeros, ns, tk, ek)
+        nl += 1
+        nxt += 1
+    while nl > 0:
+        for l in range(nl):
+            stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2)
+        for l in range(nl):
+            stage(l, W, a, zeros, B_K2, 0.5 * dt, 0.5 * dt, tk, ek, lk)
+        for l in range(nl):
+            stage(l, W, a, zeros, B_K3, 0.5 * dt, dt, tk, ek, lk)
+        for l in range(nl):
+            stage4(l, W, a, zeros, tk, ek, lk)
+        # the lanes that need attention, last first (a finished lane takes the last lane's place)
+        for l in range(nl - 1, -1, -1):
+            if W[at(R_FLAG, l)] == 0.0:
+                continue
+            step = W[at(R_STEP, l)] - 1.0
+            t = step * dt
+            code = W[at(R_CODE, l)]
+            if step == W[at(R_NEXT_REC, l)] and code != DIVERGED:
+                _record(l, W, a, zeros, t, tk, ek, rec)
+            if code == GO:
+                if step + 1.0 == W[at(R_NEXT_TICK, l)]:
+                    rid = a.run_ids[int(W[at(R_RUN, l)])]
+                    lat = int(W[at(R_SP + sensor.I_LATENCY, l)])
+                    _tick(l, W, a, zeros, int(W[at(R_TICK, l)]), (step + 1.0) * dt, r_y, rid, tk, lat + 1)
+                    W[at(R_NEXT_TICK, l)] += a.tick
+                continue
+            _finish(l, W, a, zeros, t, int(code), r_y if code == NON_FINITE else r_yold, ek, ns, met, status)
+            if nxt < r1:
+                _load_run(l, nxt, W, n_rows, a, zeros, ns, tk, ek)
+                nxt += 1
+            else:
+                nl -= 1
+                if l != nl:
+                    _move_lane(nl, l, W, n_rows)

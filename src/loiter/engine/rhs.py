@@ -1,0 +1,90 @@
+"""The coupled loop's right-hand side (paper eqs. 9–11 in the world frame) and the discrete clock.
+
+:func:`rhs` is built from the component functions (target motion, wind, observer, guidance law,
+turn dynamics) and is the only right-hand side: the lanes' RK4 (:mod:`.lanes`), the reference path
+(:mod:`.reference`, through :func:`derivative`) and the online controller all call it.
+"""
+
+from __future__ import annotations
+
+from .. import observers, sensor, vehicle
+from .. import wind as wind_model
+from .._jit import jit
+from ..guidance import control as guidance_control
+from ..guidance import loop_rate as guidance_loop_rate
+from ..targets import target_state
+from ..wind import gust_update
+from .layout import IC, IE, IS, IW, IX, IY
+from .tuples import load
+
+
+@jit
+def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
+    """Coupled-loop right-hand side at time ``t`` for the state tuple ``y``.
+
+    Returns ``(dy, u, xt, yt, rho2, lam)``: the derivative tuple, the commanded turn rate, the true
+    moving-frame position and squared range (paper eqs. 3, 6), and ``lam``, a bound on ``|λ|`` of the
+    loop's Jacobian here: the observer's block plus the law's loop through it (they act on the same
+    estimate; norms add), or the vehicle's turn lag if larger (see :data:`.layout.STEP_LIMIT`).
+    """
+    xT, yT, vTx, vTy = target_state(tk, tp, t)
+    px = y[IX] - xT
+    py = y[IY] - yT
+    c = y[IC]
+    sn = y[IS]
+    xt = c * px + sn * py
+    yt = -sn * px + c * py
+    rho2 = px * px + py * py
+    wx = wind[wind_model.I_VX] + gx
+    wy = wind[wind_model.I_VY] + gy
+    rvx = c + wx - vTx
+    rvy = sn + wy - vTy
+    e = y[IE:]
+    z1, z2, z3 = observers.estimate(ek, ep, e, rho2, xt, yt)
+    va = c * rvx + sn * rvy
+    vl = -sn * rvx + c * rvy
+    u = guidance_control(lk, lp, z1, z2, z3, xt, yt, va, vl, t)
+    w, dw = vehicle.turn_rate(veh, u, y[IW])
+    s = rho2 if continuous else s_held
+    de = observers.rates(ek, ep, e, s, w, t)
+    # the local stiffness (stage 1 keeps it; the other stages drop it and the compiler with them)
+    lam = max(observers.stiffness(ek, ep, e, w, t)
+              + guidance_loop_rate(lk, lp, z1, z2, z3, xt, yt, va, vl, t, u, observers.feeds_back_input(ek)),
+              vehicle.stiffness(veh))
+    return (c + wx, sn + wy, w, -w * sn, w * c, dw) + de, u, xt, yt, rho2, lam
+
+
+@jit
+def derivative(t, y, dy, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
+    """:func:`rhs` on arrays: the state ``y`` (length ``IE + n_states``) in, ``dy`` written.
+
+    For the reference path (``solve_ivp``) and for tests. Returns ``(u, xt, yt, rho2)``.
+    """
+    n = y.shape[0]
+    d, u, xt, yt, rho2, _ = rhs(t, load(y, 0, 1, n), s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep,
+                                lk, lp)
+    for m in range(n):
+        dy[m] = d[m]
+    return u, xt, yt, rho2
+
+
+@jit
+def tick_update(k, t, y, sp, tk, tp, wind, tick_dt, seed, rid, ring, ring_ok, s_held, gx, gy):
+    """Discrete clock tick ``k`` at time ``t`` for the state tuple ``y``: take a sensor sample,
+    deliver the delayed one, and advance the gust. Returns ``(s_held, gx, gy, dropped, outlier)``."""
+    dropped = False
+    outlier = False
+    if sp[sensor.I_CONTINUOUS] < 0.5:
+        xT, yT, _, _ = target_state(tk, tp, t)
+        px = y[IX] - xT
+        py = y[IY] - yT
+        sv, arrived, outlier = sensor.sample(sp, px * px + py * py, seed, rid, k)
+        n = ring.shape[0]
+        ring[k % n] = sv
+        ring_ok[k % n] = arrived
+        dropped = not arrived
+        lat = n - 1
+        if k >= lat and ring_ok[(k - lat) % n]:
+            s_held = ring[(k - lat) % n]
+    gx, gy = gust_update(wind, gx, gy, tick_dt, seed, rid, k)
+    return s_held, gx, gy, dropped, outlier
