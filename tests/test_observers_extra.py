@@ -419,7 +419,7 @@ def test_bad_parameters_name_the_field(observer, field):
 
 def test_states_fit_the_engine():
     for cfg in (KalmanLikeObserver(), EKFObserver()):
-        assert cfg.n_states <= observers.MAX_STATES
+        assert cfg.n_states <= observers.max_states()
         kind, p = cfg.pack(NORM)
         assert observers.n_states(kind) == cfg.n_states == 9
         assert p.shape == (observers.N_PARAMS,)

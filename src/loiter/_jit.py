@@ -3,7 +3,7 @@
 Kernels are compiled once and cached on disk. Numba keys its cache on the source file of the
 function being compiled only, so a kernel would keep stale machine code after a change to a
 component it calls from another file. To rule that out the cache directory is keyed by a hash of
-the source of every module that defines compiled functions: any edit to one of them gives a
+the source of every module that defines compiled functions (or overloads): any edit to one of them gives a
 fresh cache (edits elsewhere keep it).
 """
 
@@ -22,7 +22,7 @@ def _source_hash() -> str:
     h = hashlib.sha1(numba.__version__.encode())
     for path in sorted(_PKG.rglob("*.py")):
         text = path.read_bytes()
-        if b"@jit" in text or path.name == "_jit.py":
+        if b"@jit" in text or b"@overload" in text or path.name == "_jit.py":
             h.update(path.relative_to(_PKG).as_posix().encode())
             h.update(text)
     return h.hexdigest()[:16]

@@ -72,7 +72,7 @@ class Batch:
         base = self._with_fields({k: float(np.median(v)) for k, v in self.fields.items()})
         self.pre = Prepared(base)
         # per run: packed rows, state, recording row, metrics, start and id (before allocating them)
-        width = sum(getattr(self.pre, r).shape[1] for r in _ROWS) + engine.N_STATE + engine.N_REC + engine.N_MET + 4
+        width = sum(getattr(self.pre, r).shape[1] for r in _ROWS) + self.pre.width + engine.N_REC + engine.N_MET + 4
         check_memory(8.0 * self.n * width, f"a batch of {self.n} runs",
                      "run fewer starts at a time (a smaller chunk_size)")
         self.rows = {r: np.repeat(getattr(self.pre, r), self.n, axis=0) if self.fields else getattr(self.pre, r)
@@ -135,7 +135,7 @@ class Batch:
         n = ids.size
         met = np.full((n, engine.N_MET), np.nan)
         status = np.zeros(n, np.int8)
-        kernel = engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps, fixed_kinds)
+        kernel = engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps, fixed_kinds, width=pre.width)
 
         def run(p, sub):
             """The runs ``ids[sub]`` with the prepared step ``p``, results into ``met``/``status``."""

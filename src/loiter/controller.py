@@ -65,11 +65,11 @@ def _rk4_step(y, t, h, s_held, veh, tk, tp, wind, ek, ep, lk, lp, ns):
 
 
 @jit(hot=False)
-def _advance(ya, base, k0, n, dt, h_last, s_held, veh, tk, tp, wind, ek, ep, lk, lp):
+def _advance(ya, base, k0, n, dt, h_last, s_held, veh, tk, tp, wind, ek, ep, lk, lp, zeros):
     """Integrate the state array ``ya`` in place: ``n`` steps of ``dt`` at times ``base + k dt``
     (``k = k0 …``), then one step of ``h_last`` if it is > 0."""
     ns = engine.IE + observers.n_states(ek)
-    y = load(ya, 0, 1, ns)
+    y = load(ya, 0, 1, ns, zeros)
     for k in range(k0, k0 + n):
         y = _rk4_step(y, base + k * dt, dt, s_held, veh, tk, tp, wind, ek, ep, lk, lp, ns)
     if h_last > 0.0:
@@ -78,10 +78,10 @@ def _advance(ya, base, k0, n, dt, h_last, s_held, veh, tk, tp, wind, ek, ep, lk,
 
 
 @jit(hot=False)
-def _command(ya, s_held, veh, tk, tp, wind, ek, ep, lk, lp, t):
+def _command(ya, s_held, veh, tk, tp, wind, ek, ep, lk, lp, t, zeros):
     """``(u, ẑ1, ẑ2, ẑ3)`` at the state ``ya``: the law's command (unsaturated) and the estimate."""
     ns = engine.IE + observers.n_states(ek)
-    y = load(ya, 0, 1, ns)
+    y = load(ya, 0, 1, ns, zeros)
     u = rhs(t, y, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[1]
     z1, z2, z3 = observers.estimate(ek, ep, y[engine.IE:], 0.0, 0.0, 0.0)
     return u, z1, z2, z3
@@ -305,12 +305,17 @@ class Controller:
         veh = self._veh if self._w_meas is None else self._veh_meas
         if n > 0 or rem > 0:
             _advance(self._y, self._base, self._k, n, self._dt, rem, self._s_held, veh, self._tk, self._tp,
-                     self._wind, self._ek, self._ep, self._lk, self._lp)
+                     self._wind, self._ek, self._ep, self._lk, self._lp, self._zeros)
         if rem > 0.0:  # off the grid of whole steps: start a new one at t
             self._base = t / self.norm.time
             self._k = 0
         else:
             self._k += n
+
+    @property
+    def _zeros(self) -> tuple:
+        """The state width as the compiled functions take it (a tuple of zeros)."""
+        return (0.0,) * self._y.size
 
     def _tn(self) -> float:
         return self._base + self._k * self._dt
@@ -319,7 +324,7 @@ class Controller:
         if not self._initialised:
             return (math.nan, math.nan, math.nan)
         _, z1, z2, z3 = _command(self._y, self._s_held, self._veh, self._tk, self._tp, self._wind, self._ek,
-                                 self._ep, self._lk, self._lp, self._tn())
+                                 self._ep, self._lk, self._lp, self._tn(), self._zeros)
         return float(z1), float(z2), float(z3)
 
     def _flown(self) -> float:
@@ -328,12 +333,12 @@ class Controller:
         if self._w_meas is not None or self._veh[1] > 0:
             return float(self._y[engine.IW])
         u = _command(self._y, self._s_held, self._veh, self._tk, self._tp, self._wind, self._ek, self._ep,
-                     self._lk, self._lp, self._tn())[0]
+                     self._lk, self._lp, self._tn(), self._zeros)[0]
         return float(min(max(u, -self._veh[0]), self._veh[0]))
 
     def _make_command(self, t: float) -> Command:
         u, z1, z2, z3 = _command(self._y, self._s_held, self._veh, self._tk, self._tp, self._wind, self._ek,
-                                 self._ep, self._lk, self._lp, self._tn())
+                                 self._ep, self._lk, self._lp, self._tn(), self._zeros)
         umax = float(self._veh[0])
         w = min(max(float(u), -umax), umax)
         rate, L = self.norm.rate, self.norm.length

@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import engine, metrics
+from . import engine, metrics, observers
 from .errors import ConfigError
 from .guidance import CustomLaw
 from .guidance.custom import CustomLawError, check_numba_return_type
@@ -96,10 +96,10 @@ def _custom_engine(law: CustomLaw, pre: "Prepared"):
             sigs = [s for s in fn.nopython_signatures if s.args == f64] or fn.nopython_signatures
             if sigs:
                 check_numba_return_type(sigs[0].return_type, law.label)
-            kernel, deriv = engine.custom_kernel(_guarded(fn), pre.tk, pre.ek, compiled=True)
+            kernel, deriv = engine.custom_kernel(_guarded(fn), pre.tk, pre.ek, compiled=True, width=pre.width)
             try:
-                deriv(0.0, pre.y0[0].copy(), np.empty(engine.N_STATE), 0.0, True, 0.0, 0.0, pre.veh[0], pre.tk,
-                      pre.tp[0], pre.wind[0], pre.ek, pre.ep[0], pre.lk, pre.lp[0])
+                deriv(0.0, pre.y0[0].copy(), np.empty(pre.width), 0.0, True, 0.0, 0.0, pre.veh[0], pre.tk,
+                      pre.tp[0], pre.wind[0], pre.ek, pre.ep[0], pre.lk, pre.lp[0], (0.0,) * pre.width)
             except numba.core.errors.NumbaError as exc:
                 compiled, reason = False, exc
         if not compiled:
@@ -107,7 +107,7 @@ def _custom_engine(law: CustomLaw, pre: "Prepared"):
             warnings.warn(f"guidance law {law.label!r} could not be compiled by numba "
                           f"({type(reason).__name__}: {first[0] if first else ''}); running it in the "
                           "interpreter (same results, much slower)", stacklevel=3)
-            kernel, deriv = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False)
+            kernel, deriv = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False, width=pre.width)
         _KERNELS[key] = (law, kernel, deriv, compiled)  # the law keeps its function (and so its id) alive
     return _KERNELS[key][1:3]
 
@@ -122,7 +122,7 @@ def _explain_custom_failures(pre: Prepared, status: np.ndarray, met: np.ndarray)
     if not isinstance(law, CustomLaw) or not bad.size or not _KERNELS[(id(law.fn), pre.tk, pre.ek)][3]:
         return
     i = int(bad[0])
-    kernel = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False)[0]
+    kernel = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False, width=pre.width)[0]
     p = pre
     t_end = met[i, engine.MET_FIELDS.index("t_end")]
     if np.isfinite(t_end):  # fly only up to where the run went non-finite (the interpreter is slow)
@@ -211,6 +211,11 @@ class Prepared:
         self.wind = sc.wind.pack(norm)[None, :]
         self.sp = sc.sensor.pack(norm)[None, :]
         self.ek, ep = sc.observer.pack(norm)
+        if observers.n_states(self.ek) != sc.observer.n_states:
+            raise RuntimeError(f"observer {sc.observer.kind!r}: its config declares {sc.observer.n_states} states, "
+                               f"its registration {observers.n_states(self.ek)}")
+        #: the length of the engine's state for this run (set by the observer, see engine.state_width)
+        self.width = engine.state_width(sc.observer.n_states)
         self.ep = ep[None, :]
         self.lk, lp = law.pack(norm, float(self.veh[0, 0]))
         self.lp = lp[None, :]
@@ -255,7 +260,7 @@ def initial_states(sc: Scenario, law) -> np.ndarray:
     norm = sc.normalisation()
     pos, head = sc.initial.arrays()
     n = len(head)
-    y0 = np.zeros((n, engine.N_STATE))
+    y0 = np.zeros((n, engine.state_width(sc.observer.n_states)))
     y0[:, engine.IX:engine.IY + 1] = pos / norm.length
     y0[:, engine.ITH] = head
     y0[:, engine.IC] = np.cos(head)
@@ -319,7 +324,7 @@ def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str
     n = pre.y0.shape[0]
     check_recording(pre, n)  # before compiling or allocating anything
     kernel, deriv = _custom_engine(pre.guidance, pre) if isinstance(pre.guidance, CustomLaw) else (
-        engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps), None)
+        engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps, width=pre.width), None)
     run_ids = np.arange(n, dtype=np.int64)
     n_rec = pre.n_steps // pre.stride + 1
     rec = np.full((n, n_rec, engine.N_REC), np.nan)

@@ -35,11 +35,9 @@ from .layout import (CONVERGED, DIVERGED, GROUP_MAX, IC, IE, IS, ITH, IW, IX, IY
 from .reference import run_reference
 from .rhs import derivative, rhs, tick_update
 
-#: the state width of the built-in observers (all of them have at most 9 states)
-N_STATE = state_width(9)
 
 __all__ = ["CONVERGED", "DIVERGED", "FIXED_KINDS_MIN_WORK", "GROUP_MAX", "IC", "IE", "IS", "ITH", "IW", "IX",
-           "IY", "LANES", "MET_FIELDS", "N_MET", "N_REC", "N_STATE", "NON_FINITE", "NOT_CONVERGED", "REC_FIELDS",
+           "IY", "LANES", "MET_FIELDS", "N_MET", "N_REC", "NON_FINITE", "NOT_CONVERGED", "REC_FIELDS",
            "STATUS", "STEP_LIMIT", "STEP_UNSTABLE", "RunArgs", "Status", "custom_kernel", "derivative",
            "generic_kernel", "group_size", "kernel", "kernel_for", "rebind", "rhs", "run_args", "run_batch", "run_reference",
            "state_width", "tick_update"]

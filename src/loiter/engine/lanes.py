@@ -120,7 +120,7 @@ def stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2):
     dt = a.dt
     veh, tp, wind, ep, lp = _params(W, l)
     ns = IE + observers.n_states(ek)
-    y = load(W, at(state_row(B_Y, width), l), LANES, ns)
+    y = load(W, at(state_row(B_Y, width), l), LANES, ns, zeros)
     step = W[at(R_STEP, l)]
     t = step * dt
     s_held, cont, gx, gy = _held(W, l)
@@ -169,11 +169,11 @@ def stage(l, W, a, zeros, block_k, t_offset, c, tk, ek, lk):
     ns = IE + observers.n_states(ek)
     t = W[at(R_STEP, l)] * a.dt
     s_held, cont, gx, gy = _held(W, l)
-    k = rhs(t + t_offset, load(W, at(state_row(B_YS, width), l), LANES, ns), s_held, cont, gx, gy, veh, tk, tp,
+    k = rhs(t + t_offset, load(W, at(state_row(B_YS, width), l), LANES, ns, zeros), s_held, cont, gx, gy, veh, tk, tp,
             wind, ek, ep, lk, lp)[0]
     store(W, at(state_row(block_k, width), l), LANES, k, ns)
     store(W, at(state_row(B_YS, width), l), LANES,
-          axpy(load(W, at(state_row(B_YOLD, width), l), LANES, ns), c, k, ns), ns)
+          axpy(load(W, at(state_row(B_YOLD, width), l), LANES, ns, zeros), c, k, ns), ns)
 
 
 @jit
@@ -186,11 +186,11 @@ def stage4(l, W, a, zeros, tk, ek, lk):
     ns = IE + observers.n_states(ek)
     step = W[at(R_STEP, l)]
     s_held, cont, gx, gy = _held(W, l)
-    k4 = rhs((step * dt) + dt, load(W, at(state_row(B_YS, width), l), LANES, ns), s_held, cont, gx, gy, veh, tk,
+    k4 = rhs((step * dt) + dt, load(W, at(state_row(B_YS, width), l), LANES, ns, zeros), s_held, cont, gx, gy, veh, tk,
              tp, wind, ek, ep, lk, lp)[0]
-    yn = rk4_sum(load(W, at(state_row(B_YOLD, width), l), LANES, ns), dt / 6.0,
-                 load(W, at(state_row(B_K1, width), l), LANES, ns), load(W, at(state_row(B_K2, width), l), LANES, ns),
-                 load(W, at(state_row(B_K3, width), l), LANES, ns), k4, ns)
+    yn = rk4_sum(load(W, at(state_row(B_YOLD, width), l), LANES, ns, zeros), dt / 6.0,
+                 load(W, at(state_row(B_K1, width), l), LANES, ns, zeros), load(W, at(state_row(B_K2, width), l), LANES, ns, zeros),
+                 load(W, at(state_row(B_K3, width), l), LANES, ns, zeros), k4, ns)
     # keep the heading vector on the unit circle (a projection: RK4's order is kept)
     nrm = 1.0 / math.sqrt(yn[IC] * yn[IC] + yn[IS] * yn[IS])
     ok = finite(yn, ns) and math.isfinite(nrm)
@@ -211,7 +211,7 @@ def stage4(l, W, a, zeros, tk, ek, lk):
 def _tick(l, W, a, zeros, k, t, row_y, rid, tk, n_ring):
     """Clock tick ``k`` of lane ``l`` at time ``t`` on the state stored from row ``row_y``."""
     width = len(zeros)
-    y = load(W, at(row_y, l), LANES, width)
+    y = load(W, at(row_y, l), LANES, width, zeros)
     ring, ring_ok = _ring(W, ring_row(width), n_ring, l)
     s_held, gx, gy, dr, ou = tick_update(k, t, y, _col(W, R_SP, sensor.N_PARAMS, l), tk,
                                          _col(W, R_TP, targets.N_PARAMS, l), _col(W, R_WIND, wind_model.N_PARAMS, l),
@@ -247,7 +247,7 @@ def _load_run(l, i, W, n_rows, a, zeros, ns, tk, ek):
         for m in range(min(n, src.shape[0])):
             W[at(row + m, l)] = src[m]
     # until the first (delayed) sample arrives the observer is given its own prediction of ρ²
-    y = load(W, at(r_y, l), LANES, width)
+    y = load(W, at(r_y, l), LANES, width, zeros)
     W[at(R_SHELD, l)] = observers.estimate(ek, _col(W, R_EP, observers.N_PARAMS, l), y[IE:], 0.0, 0.0,
                                            0.0)[0] if ns > IE else 0.0
     W[at(R_RUN, l)] = i
@@ -263,7 +263,7 @@ def _record(l, W, a, zeros, t, tk, ek, rec):
     width = len(zeros)
     i = int(W[at(R_RUN, l)])
     j = int(W[at(R_REC, l)])
-    y = load(W, at(state_row(B_YOLD, width), l), LANES, width)
+    y = load(W, at(state_row(B_YOLD, width), l), LANES, width, zeros)
     u = W[at(R_U, l)]
     rho2 = W[at(R_RHO2, l)]
     umax = W[at(R_VEH + vehicle.I_UMAX, l)]
@@ -308,7 +308,7 @@ def _finish(l, W, a, zeros, t, code, row_y, ek, ns, met, status):
     met[i, MET_FINAL_RADIUS_ERROR] = math.sqrt(rho2) - 1.0
     met[i, MET_FINAL_REDUCED_DISTANCE] = math.sqrt(xt * xt + (yt + a.sigma) ** 2)
     if ns > IE:
-        y = load(W, at(row_y, l), LANES, width)
+        y = load(W, at(row_y, l), LANES, width, zeros)
         z1, z2, z3 = observers.estimate(ek, _col(W, R_EP, observers.N_PARAMS, l), y[IE:], rho2, xt, yt)
         met[i, MET_FINAL_ERR_NORM] = math.sqrt((z1 - rho2) ** 2 + (z2 - xt) ** 2 + (z3 - yt) ** 2)
     met[i, MET_MAX_ABS_U] = W[at(R_MAXU, l)]

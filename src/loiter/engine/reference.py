@@ -43,9 +43,10 @@ def run_reference(a: RunArgs, i: int, rtol=1e-10, atol=1e-12, method="DOP853", d
     n_rec = n_steps // stride + 1
     rec = np.full((n_rec, N_REC), np.nan)
     dy = np.empty(ns)
+    zeros = (0.0,) * a.y0.shape[1]
 
     def record(j, t, yy):
-        u, xt, yt, rho2 = deriv(t, yy, dy, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)
+        u, xt, yt, rho2 = deriv(t, yy, dy, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp, zeros)
         xT, yT, _, _ = target_state(tk, tp, t)
         z = observers.estimate(ek, ep, yy[IE:], rho2, xt, yt)
         umax = veh[vehicle.I_UMAX]
@@ -54,7 +55,7 @@ def run_reference(a: RunArgs, i: int, rtol=1e-10, atol=1e-12, method="DOP853", d
 
     def rhs(t, yy):
         out = np.empty(ns)
-        deriv(t, yy, out, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)
+        deriv(t, yy, out, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp, zeros)
         return out
 
     n_ticks = -(-n_steps // tick)

@@ -55,13 +55,14 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
 
 
 @jit
-def derivative(t, y, dy, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
-    """:func:`rhs` on arrays: the state ``y`` (length ``IE + n_states``) in, ``dy`` written.
+def derivative(t, y, dy, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp, zeros):
+    """:func:`rhs` on arrays: the state ``y`` (length ``IE + n_states``) in, ``dy`` written;
+    ``zeros``: a tuple of zeros as long as the state width.
 
     For the reference path (``solve_ivp``) and for tests. Returns ``(u, xt, yt, rho2)``.
     """
     n = y.shape[0]
-    d, u, xt, yt, rho2, _ = rhs(t, load(y, 0, 1, n), s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep,
+    d, u, xt, yt, rho2, _ = rhs(t, load(y, 0, 1, n, zeros), s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep,
                                 lk, lp)
     for m in range(n):
         dy[m] = d[m]

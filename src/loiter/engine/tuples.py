@@ -1,111 +1,129 @@
 """Arithmetic on state tuples: the RK4 combinations, and loading/storing a tuple from/to strided
 memory (the lanes' workspace, or a plain state array with ``step = 1``).
 
-The engine's state is a tuple (numba keeps it in registers). The helpers below are written out for
-15 entries; ``n`` is how many of them the run uses (a compile-time constant in the kernels
-compiled for fixed kinds, where the padding then costs nothing).
+The engine's state is a tuple (numba keeps it in registers) as long as the run needs: its length,
+the *state width*, is part of the tuple's type. Each helper is a plain Python function (what runs
+with ``NUMBA_DISABLE_JIT``) and, for the compiler, an ``overload`` whose body is generated once per
+width and written out entry by entry — what a hand-unrolled helper would be, for any width. ``n``
+is how many entries the run uses (a compile-time constant in the kernels compiled for fixed kinds,
+where the padding then costs nothing); a new width is compiled the first time a kernel needs it.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
-from .._jit import jit
+from numba.core import types as nbtypes
+from numba.extending import overload
+
 from .._vmath import fma
 
-@jit
+#: the options of the generated bodies: those of ``loiter._jit.jit`` for hot functions
+_JIT_OPTIONS = {"_nrt": False, "forceinline": True, "error_model": "numpy"}
+
+
+#: entries per tuple display in generated code: CPython builds a longer display through a list
+#: (``LIST_TO_TUPLE``), which numba does not compile, so longer tuples are concatenated displays
+CHUNK = 16
+
+
+def tuple_display(entries) -> str:
+    """Source of the tuple of ``entries`` (expressions), as displays of at most :data:`CHUNK`
+    entries joined by ``+`` (what numba compiles for any length)."""
+    entries = list(entries)
+    if not entries:
+        return "()"
+    return " + ".join("(" + " ".join(f"{e}," for e in entries[i:i + CHUNK]) + ")"
+                      for i in range(0, len(entries), CHUNK))
+
+
+@functools.lru_cache(maxsize=None)
+def _generated(name: str, width: int):
+    """The body of helper ``name`` written out for ``width`` entries (compiled by numba)."""
+    w = range(width)
+    if name == "axpy":
+        body = "    return " + tuple_display(f"fma(a, k[{m}], y[{m}]) if n > {m} else y[{m}]" for m in w)
+        head = "def axpy(y, a, k, n):"
+    elif name == "rk4_sum":
+        body = "    return " + tuple_display(f"fma(h6, fma(2.0, k2[{m}] + k3[{m}], k1[{m}]) + k4[{m}], y[{m}]) "
+                                                 f"if n > {m} else y[{m}]" for m in w)
+        head = "def rk4_sum(y, h6, k1, k2, k3, k4, n):"
+    elif name == "load":
+        body = "    return " + tuple_display(f"a[off + {m} * step] if n > {m} else 0.0" for m in w)
+        head = "def load(a, off, step, n, zeros):"
+    elif name == "store":
+        body = "\n".join(f"    if n > {m}:\n        a[off + {m} * step] = y[{m}]" for m in w) or "    pass"
+        head = "def store(a, off, step, y, n):"
+    elif name == "finite":
+        first = min(width, 6)  # the vehicle's entries, always there: one sum, then the observer's
+        lines = ["    acc = " + (" + ".join(f"y[{m}]" for m in range(first)) or "0.0")]
+        lines += [f"    acc += y[{m}] if n > {m} else 0.0" for m in range(first, width)]
+        body = "\n".join(lines + ["    return math.isfinite(acc)"])
+        head = "def finite(y, n):"
+    else:  # pragma: no cover - a programming error
+        raise KeyError(name)
+    ns = {"fma": fma, "math": math}
+    exec(compile(f"{head}\n{body}\n", f"<loiter.engine.tuples.{name}[{width}]>", "exec"), ns)
+    return ns[name]
+
+
+def _width(t) -> int:
+    if not isinstance(t, nbtypes.BaseTuple):
+        raise TypeError(f"a state tuple was expected, got {t}")
+    return len(t)
+
+
 def axpy(y, a, k, n):
-    """``y + a k`` for state tuples, on the first ``n`` entries (the rest of ``y`` is kept: the
-    padding after the observer's own states costs nothing when ``n`` is a compile-time constant)."""
-    return (_axpy_m(0, y, a, k, n), _axpy_m(1, y, a, k, n), _axpy_m(2, y, a, k, n), _axpy_m(3, y, a, k, n),
-            _axpy_m(4, y, a, k, n), _axpy_m(5, y, a, k, n), _axpy_m(6, y, a, k, n), _axpy_m(7, y, a, k, n),
-            _axpy_m(8, y, a, k, n), _axpy_m(9, y, a, k, n), _axpy_m(10, y, a, k, n), _axpy_m(11, y, a, k, n),
-            _axpy_m(12, y, a, k, n), _axpy_m(13, y, a, k, n), _axpy_m(14, y, a, k, n))
+    """``y + a k`` for state tuples, on the first ``n`` entries (the rest of ``y`` is kept)."""
+    return tuple(fma(a, k[m], y[m]) if n > m else y[m] for m in range(len(y)))
 
 
-@jit
-def _axpy_m(m, y, a, k, n):
-    return fma(a, k[m], y[m]) if n > m else y[m]
-
-
-@jit
-def _rk4(m, y, h6, k1, k2, k3, k4, n):
-    return fma(h6, fma(2.0, k2[m] + k3[m], k1[m]) + k4[m], y[m]) if n > m else y[m]
-
-
-@jit
 def rk4_sum(y, h6, k1, k2, k3, k4, n):
     """``y + h/6 (k1 + 2 k2 + 2 k3 + k4)`` for state tuples, on the first ``n`` entries."""
-    return (_rk4(0, y, h6, k1, k2, k3, k4, n), _rk4(1, y, h6, k1, k2, k3, k4, n),
-            _rk4(2, y, h6, k1, k2, k3, k4, n), _rk4(3, y, h6, k1, k2, k3, k4, n),
-            _rk4(4, y, h6, k1, k2, k3, k4, n), _rk4(5, y, h6, k1, k2, k3, k4, n),
-            _rk4(6, y, h6, k1, k2, k3, k4, n), _rk4(7, y, h6, k1, k2, k3, k4, n),
-            _rk4(8, y, h6, k1, k2, k3, k4, n), _rk4(9, y, h6, k1, k2, k3, k4, n),
-            _rk4(10, y, h6, k1, k2, k3, k4, n), _rk4(11, y, h6, k1, k2, k3, k4, n),
-            _rk4(12, y, h6, k1, k2, k3, k4, n), _rk4(13, y, h6, k1, k2, k3, k4, n),
-            _rk4(14, y, h6, k1, k2, k3, k4, n))
+    return tuple(fma(h6, fma(2.0, k2[m] + k3[m], k1[m]) + k4[m], y[m]) if n > m else y[m] for m in range(len(y)))
 
 
-@jit
-def load(a, off, step, n):
-    """The state tuple stored at ``a[off + m * step]``, ``m < n`` (zeros after ``n``)."""
-    return (a[off] if n > 0 else 0.0, a[off + step] if n > 1 else 0.0,
-            a[off + 2 * step] if n > 2 else 0.0, a[off + 3 * step] if n > 3 else 0.0,
-            a[off + 4 * step] if n > 4 else 0.0, a[off + 5 * step] if n > 5 else 0.0,
-            a[off + 6 * step] if n > 6 else 0.0, a[off + 7 * step] if n > 7 else 0.0,
-            a[off + 8 * step] if n > 8 else 0.0, a[off + 9 * step] if n > 9 else 0.0,
-            a[off + 10 * step] if n > 10 else 0.0, a[off + 11 * step] if n > 11 else 0.0,
-            a[off + 12 * step] if n > 12 else 0.0, a[off + 13 * step] if n > 13 else 0.0,
-            a[off + 14 * step] if n > 14 else 0.0)
+def load(a, off, step, n, zeros):
+    """The state tuple stored at ``a[off + m * step]``, ``m < n``, as long as ``zeros`` (zeros after
+    ``n``). ``zeros``: a tuple of zeros whose length is the state width."""
+    return tuple(a[off + m * step] if n > m else 0.0 for m in range(len(zeros)))
 
 
-@jit
 def store(a, off, step, y, n):
     """Store the first ``n`` entries of the state tuple ``y`` at ``a[off + m * step]``."""
-    if n > 0:
-        a[off + 0 * step] = y[0]
-    if n > 1:
-        a[off + 1 * step] = y[1]
-    if n > 2:
-        a[off + 2 * step] = y[2]
-    if n > 3:
-        a[off + 3 * step] = y[3]
-    if n > 4:
-        a[off + 4 * step] = y[4]
-    if n > 5:
-        a[off + 5 * step] = y[5]
-    if n > 6:
-        a[off + 6 * step] = y[6]
-    if n > 7:
-        a[off + 7 * step] = y[7]
-    if n > 8:
-        a[off + 8 * step] = y[8]
-    if n > 9:
-        a[off + 9 * step] = y[9]
-    if n > 10:
-        a[off + 10 * step] = y[10]
-    if n > 11:
-        a[off + 11 * step] = y[11]
-    if n > 12:
-        a[off + 12 * step] = y[12]
-    if n > 13:
-        a[off + 13 * step] = y[13]
-    if n > 14:
-        a[off + 14 * step] = y[14]
+    for m in range(min(n, len(y))):
+        a[off + m * step] = y[m]
 
 
-
-@jit
 def finite(y, n):
-    """Whether the first ``n`` entries of the state tuple are all finite."""
-    acc = y[0] + y[1] + y[2] + y[3] + y[4] + y[5]
-    acc += y[6] if n > 6 else 0.0
-    acc += y[7] if n > 7 else 0.0
-    acc += y[8] if n > 8 else 0.0
-    acc += y[9] if n > 9 else 0.0
-    acc += y[10] if n > 10 else 0.0
-    acc += y[11] if n > 11 else 0.0
-    acc += y[12] if n > 12 else 0.0
-    acc += y[13] if n > 13 else 0.0
-    acc += y[14] if n > 14 else 0.0
+    """Whether the first ``n`` entries of the state tuple are all finite (one sum, as compiled)."""
+    acc = y[0]
+    for m in range(1, len(y)):
+        acc += y[m] if (m < 6 or n > m) else 0.0
     return math.isfinite(acc)
+
+
+@overload(axpy, jit_options=_JIT_OPTIONS)
+def _axpy(y, a, k, n):
+    return _generated("axpy", _width(y))
+
+
+@overload(rk4_sum, jit_options=_JIT_OPTIONS)
+def _rk4_sum(y, h6, k1, k2, k3, k4, n):
+    return _generated("rk4_sum", _width(y))
+
+
+@overload(load, jit_options=_JIT_OPTIONS)
+def _load(a, off, step, n, zeros):
+    return _generated("load", _width(zeros))
+
+
+@overload(store, jit_options=_JIT_OPTIONS)
+def _store(a, off, step, y, n):
+    return _generated("store", _width(y))
+
+
+@overload(finite, jit_options=_JIT_OPTIONS)
+def _finite(y, n):
+    return _generated("finite", _width(y))

@@ -10,7 +10,6 @@ from .._config import Frozen
 from ..units import Normalisation
 
 N_PARAMS = 16
-MAX_STATES = 9  # the largest observer state (Kalman-like, EKF); the engine's state is a fixed-size tuple
 STATE_FEEDBACK = 0
 
 
