@@ -175,7 +175,7 @@ def fly(case, n_starts, obs=None, law=None, rec_every=400, n_steps=None):
     on a circle of radius 500 m). Returns ``(metrics (n, 5), records)``."""
     obs = obs or observer()
     law = law or FastLaw()
-    kind, po = obs.pack(_Norm())
+    kind, po = obs.pack(_Norm(), standalone=True)
     lk, lp = law.pack(_Norm(), UMAX)
     rng = np.random.default_rng(SEED + 1)
     out, recs = [], []

@@ -154,7 +154,7 @@ def integrate_observer(obs, x0, e0, T=40.0, n=401):
     """The observer's ODE integrated together with the true flight from ``x0 = (d, θ, w, a)`` (so that
     the measurement is the exact ρ²): the body form is given the turn rate, the world form the
     heading. Returns ``ts, X, E``."""
-    kind, p = obs.pack(_unit_norm())
+    kind, p = obs.pack(_unit_norm(), standalone=True)
     f = mt.rates_cv if obs.n_lift == 7 else mt.rates_ca
 
     def rhs(t, y):
@@ -225,7 +225,7 @@ def test_floor_bounds_the_information_for_every_input():
     for model in ("constant_velocity", "constant_acceleration"):
         for floor in (1e-3, 0.0):
             obs = mt.MovingTargetObserver(target_model=model, theta=1.0, s0=1.0, floor=floor)
-            kind, p = obs.pack(_unit_norm())
+            kind, p = obs.pack(_unit_norm(), standalone=True)
             n = obs.n_lift
             f = mt.rates_cv if n == 7 else mt.rates_ca
 
@@ -255,7 +255,7 @@ def test_floor_bounds_the_information_for_every_input():
 def test_velocity_information_collapses_in_straight_flight_and_recovers_in_turns():
     """The observability measure along: a loiter (u = 1), then straight flight, then the loiter again."""
     obs = mt.MovingTargetObserver(theta=0.5, floor=1e-3)
-    kind, p = obs.pack(_unit_norm())
+    kind, p = obs.pack(_unit_norm(), standalone=True)
 
     def u_of(t):
         return 0.0 if 20.0 <= t < 40.0 else 1.0
@@ -290,3 +290,24 @@ def test_bad_parameters_are_refused_naming_the_field(field, value):
 
     with pytest.raises(ConfigError, match=field):
         build(mt.MovingTargetObserver, {field: value}, "observer.")
+
+
+@pytest.mark.parametrize("kind, n, frame", MODELS)
+def test_local_stiffness_bounds_the_spectral_radius_of_the_observers_jacobian(kind, n, frame):
+    """The engine's step check reads :func:`moving_target.local_stiffness`: at random states (gains up
+    to ~1e3, as the floor allows in directions the range does not see) it bounds ``|λ|`` of
+    ``A - K C`` and of the linear equation for ``S``."""
+    rng = np.random.default_rng(11 * n)
+    p = params(theta=0.5)
+    for _ in range(50):
+        M = rng.normal(size=(n, n)) * rng.uniform(0.001, 3.0, n)
+        S = M @ M.T + 1e-3 * np.eye(n)
+        e = pack_state(rng.normal(size=n), S)
+        u, theta = rng.uniform(-2, 2), rng.uniform(-math.pi, math.pi)
+        A, _ = reference_A(n, frame, u, theta)
+        k = np.linalg.solve(S, np.eye(n)[0])
+        rho_est = np.abs(np.linalg.eigvals(A - np.outer(k, np.eye(n)[0]))).max()
+        ev = np.linalg.eigvals(A)
+        rho_S = np.abs(-0.5 - ev[:, None] - ev[None, :]).max()
+        bound = mt.local_stiffness(kind, p, e, u, math.cos(theta), math.sin(theta))
+        assert rho_est <= bound * (1 + 1e-12) and rho_S <= bound * (1 + 1e-12)

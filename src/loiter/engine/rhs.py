@@ -12,6 +12,7 @@ from .. import wind as wind_model
 from .._jit import jit
 from ..guidance import control as guidance_control
 from ..guidance import loop_rate as guidance_loop_rate
+from ..guidance import relative
 from ..targets import target_state
 from ..wind import gust_update
 from .layout import IC, IE, IS, IW, IX, IY
@@ -43,7 +44,10 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
     z1, z2, z3 = observers.estimate(ek, ep, e, rho2, xt, yt)
     va = c * rvx + sn * rvy
     vl = -sn * rvx + c * rvy
-    u = guidance_control(lk, lp, z1, z2, z3, xt, yt, va, vl, t)
+    if relative.is_relative(ek):  # a moving-target observer: the law flies relative to the estimated target
+        u = relative.command(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t)
+    else:
+        u = guidance_control(lk, lp, z1, z2, z3, xt, yt, va, vl, t)
     w, dw = vehicle.turn_rate(veh, u, y[IW])
     s = rho2 if continuous else s_held
     de = observers.rates(ek, ep, e, s, w, t)

@@ -37,7 +37,13 @@ from __future__ import annotations
 
 import math
 
+from numba.core import types as nbtypes
+from numba.extending import overload
+
 from .._jit import jit
+from ..observers import _moving_target_kernels as K
+from ..observers import moving_target as mt
+from . import control
 
 #: relative speeds below this (normalised) leave the law's command as it is (the transformation
 #: is singular at V = 0, which needs a target as fast as the drone)
@@ -78,3 +84,61 @@ def weave(p_obs, info, z1, t, umax):
     if a > 0.0 and info < p_obs[6] and z1 > WEAVE_RANGE * WEAVE_RANGE:
         return a * umax * math.sin(p_obs[5] * t)
     return 0.0
+
+
+# --- the engine's hook: the law's command for a moving-target observer ----------------------------
+
+def is_relative(ek):
+    """Whether the observer ``ek`` estimates the target's motion (its laws fly relative to it)."""
+    return ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY
+
+
+def command(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
+    """The turn command of the law ``lk`` flown relative to the target estimated by the observer
+    ``ek`` (state ``e``, a body-frame moving-target observer): the law's curvature in the frame of
+    the estimated relative velocity, times ``V³/(1 - w~1)``, plus the weave, saturated at the turn
+    limit ``lp[2]``."""
+    xr, yr, _, f = relative_frame(z2, z3, e[3], e[4], ep[mt.P_WMAX])
+    k = control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
+    umax = lp[2]
+    info = mt.velocity_information(ek, e)
+    return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+
+
+@overload(is_relative, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
+def _is_relative(ek):
+    def impl(ek):
+        return ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY
+
+    return impl
+
+
+@overload(command, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
+def _command(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
+    """Compiled per state width: a state too short for a moving-target observer never reaches
+    this (``is_relative`` is false for every observer that fits it), and its body is the law alone."""
+    width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
+    n_cv, n_ca = mt.n_total(7), mt.n_total(11)
+
+    if width >= n_ca:
+        def impl(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
+            xr, yr, _, f = relative_frame(z2, z3, e[3], e[4], ep[mt.P_WMAX])
+            k = control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
+            umax = lp[2]
+            if ek == mt.MT_CA_BODY:
+                info = K.velocity_information_ca_body(e)
+            else:
+                info = K.velocity_information_cv_body(e)
+            return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+    elif width >= n_cv:
+        def impl(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
+            xr, yr, _, f = relative_frame(z2, z3, e[3], e[4], ep[mt.P_WMAX])
+            k = control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
+            umax = lp[2]
+            info = K.velocity_information_cv_body(e)
+            return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+    else:
+        def impl(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
+            return control(lk, lp, z1, z2, z3, xt, yt, va, vl, t)
+
+    return impl

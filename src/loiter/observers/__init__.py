@@ -37,16 +37,18 @@ from .differentiator import DIFFERENTIATOR, SuperTwistingDifferentiator
 from . import ekf, kalman_like
 from .ekf import EKF, EKFObserver
 from .kalman_like import KALMAN_LIKE, KalmanLikeObserver
+from . import moving_target
+from .moving_target import MovingTargetObserver
 
 Observer = Annotated[Union[LuenbergerObserver, StateFeedback, SuperTwistingDifferentiator,
-                           KalmanLikeObserver, EKFObserver],
+                           KalmanLikeObserver, EKFObserver, MovingTargetObserver],
                      Field(discriminator="kind")]
 
 __all__ = ["N_PARAMS", "ObserverKind", "max_states", "register", "registered", "STATE_FEEDBACK", "LUENBERGER", "LuenbergerObserver", "Observer",
            "StateFeedback", "derivative", "error_matrix", "estimate", "feeds_back_input", "n_states", "rates",
            "stiffness",
            "DIFFERENTIATOR", "SuperTwistingDifferentiator",
-           "EKF", "EKFObserver", "KALMAN_LIKE", "KalmanLikeObserver"]
+           "EKF", "EKFObserver", "KALMAN_LIKE", "KalmanLikeObserver", "MovingTargetObserver"]
 
 
 @dataclass(frozen=True)
@@ -119,6 +121,11 @@ register(ObserverKind(DIFFERENTIATOR, "differentiator", SuperTwistingDifferentia
 register(ObserverKind(KALMAN_LIKE, "kalman_like", KalmanLikeObserver.n_states, kalman_like.rates,
                       local_stiffness=kalman_like.local_stiffness))
 register(ObserverKind(EKF, "ekf", EKFObserver.n_states, ekf.rates, local_stiffness=ekf.local_stiffness))
+# the moving-target observers' body-frame continuous forms (docs/moving-target.md), one kind per lift
+register(ObserverKind(moving_target.MT_CV_BODY, "moving_target", moving_target.n_total(7),
+                      moving_target.engine_rates_cv, local_stiffness=moving_target.engine_stiffness_cv))
+register(ObserverKind(moving_target.MT_CA_BODY, "moving_target_constant_acceleration", moving_target.n_total(11),
+                      moving_target.engine_rates_ca, local_stiffness=moving_target.engine_stiffness_ca))
 
 
 def _entry(kind) -> ObserverKind | None:

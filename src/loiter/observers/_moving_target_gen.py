@@ -212,17 +212,25 @@ def velocity_information_{name}(e):
         terms = [f"abs({cf})" if any(ch in cf for ch in "uchs") else f"{abs(float(cf))!r}"
                  for _, cf in rows.get(i, [])]
         rs.append(" + ".join(terms) if terms else "0.0")
+    assert all(j != 0 for _, j, _ in A), "the bound below assumes ρ² enters no equation (A's column 0 is 0)"
     lines = [f"@jit\ndef stiffness_{name}(th, g, e, u, ch, sh):",
-             '    """A bound on ``|λ|`` of the observer\'s Jacobian: ``‖A - g K C‖∞ ≤ ‖A‖∞ + g max|k_i|`` for',
-             '    the estimate (the equation for ``S`` does not depend on ``ẑ``), and ``θ + 2‖A‖∞`` for ``S``."""',
-             "    na = " + rs[0]]
+             '    """A bound on ``|λ|`` of the observer\'s Jacobian. The estimate\'s block is ``M = A - g K C``',
+             "    (the equation for ``S`` does not depend on ``ẑ``). ``A``'s first column is 0, so ``M``'s is",
+             "    ``-g K``; with ``D = diag(1, d, …, d)`` the spectral radius is at most",
+             "    ``‖D⁻¹MD‖∞ = max(|k0| + d r0, km/d + ‖A‖∞)`` (``r0`` the first row\'s sum of ``|A|``, ``km``",
+             "    the largest ``|k_i|``, i > 0), least at ``d = sqrt(km/r0)``: ``max(|k0|, ‖A‖∞) + sqrt(km r0)``",
+             "    (the row-sum bound itself, ``‖A‖∞ + km``, grows like the gain, which the floor lets reach",
+             '    ``1/floor`` in directions the range does not see). ``S``: ``θ + 2‖A‖∞``."""',
+
+             "    na = " + rs[0],
+             "    r0 = " + rs[0]]
     for r in rs[1:]:
         lines.append(f"    na = max(na, {r})")
     lines.append(f"    k = gain_{name}(e)")
-    lines.append("    km = abs(k[0])")
-    for i in range(1, n):
+    lines.append("    km = abs(k[1])")
+    for i in range(2, n):
         lines.append(f"    km = max(km, abs(k[{i}]))")
-    lines.append("    return max(na + g * km, th + 2.0 * na)")
+    lines.append("    return max(g * (max(abs(k[0]), na) + math.sqrt(km * r0)), na, th + 2.0 * na)")
     out.append("\n".join(lines))
     return "\n\n\n".join(out)
 

@@ -134,9 +134,15 @@ def velocity_information_cv_body(e):
 
 @jit
 def stiffness_cv_body(th, g, e, u, ch, sh):
-    """A bound on ``|λ|`` of the observer's Jacobian: ``‖A - g K C‖∞ ≤ ‖A‖∞ + g max|k_i|`` for
-    the estimate (the equation for ``S`` does not depend on ``ẑ``), and ``θ + 2‖A‖∞`` for ``S``."""
+    """A bound on ``|λ|`` of the observer's Jacobian. The estimate's block is ``M = A - g K C``
+    (the equation for ``S`` does not depend on ``ẑ``). ``A``'s first column is 0, so ``M``'s is
+    ``-g K``; with ``D = diag(1, d, …, d)`` the spectral radius is at most
+    ``‖D⁻¹MD‖∞ = max(|k0| + d r0, km/d + ‖A‖∞)`` (``r0`` the first row's sum of ``|A|``, ``km``
+    the largest ``|k_i|``, i > 0), least at ``d = sqrt(km/r0)``: ``max(|k0|, ‖A‖∞) + sqrt(km r0)``
+    (the row-sum bound itself, ``‖A‖∞ + km``, grows like the gain, which the floor lets reach
+    ``1/floor`` in directions the range does not see). ``S``: ``θ + 2‖A‖∞``."""
     na = 2.0 + 2.0
+    r0 = 2.0 + 2.0
     na = max(na, abs(u) + 1.0)
     na = max(na, abs(-u) + 1.0)
     na = max(na, abs(u))
@@ -144,14 +150,13 @@ def stiffness_cv_body(th, g, e, u, ch, sh):
     na = max(na, 1.0 + 1.0)
     na = max(na, 0.0)
     k = gain_cv_body(e)
-    km = abs(k[0])
-    km = max(km, abs(k[1]))
+    km = abs(k[1])
     km = max(km, abs(k[2]))
     km = max(km, abs(k[3]))
     km = max(km, abs(k[4]))
     km = max(km, abs(k[5]))
     km = max(km, abs(k[6]))
-    return max(na + g * km, th + 2.0 * na)
+    return max(g * (max(abs(k[0]), na) + math.sqrt(km * r0)), na, th + 2.0 * na)
 
 
 @jit
@@ -276,9 +281,15 @@ def velocity_information_cv_world(e):
 
 @jit
 def stiffness_cv_world(th, g, e, u, ch, sh):
-    """A bound on ``|λ|`` of the observer's Jacobian: ``‖A - g K C‖∞ ≤ ‖A‖∞ + g max|k_i|`` for
-    the estimate (the equation for ``S`` does not depend on ``ẑ``), and ``θ + 2‖A‖∞`` for ``S``."""
+    """A bound on ``|λ|`` of the observer's Jacobian. The estimate's block is ``M = A - g K C``
+    (the equation for ``S`` does not depend on ``ẑ``). ``A``'s first column is 0, so ``M``'s is
+    ``-g K``; with ``D = diag(1, d, …, d)`` the spectral radius is at most
+    ``‖D⁻¹MD‖∞ = max(|k0| + d r0, km/d + ‖A‖∞)`` (``r0`` the first row's sum of ``|A|``, ``km``
+    the largest ``|k_i|``, i > 0), least at ``d = sqrt(km/r0)``: ``max(|k0|, ‖A‖∞) + sqrt(km r0)``
+    (the row-sum bound itself, ``‖A‖∞ + km``, grows like the gain, which the floor lets reach
+    ``1/floor`` in directions the range does not see). ``S``: ``θ + 2‖A‖∞``."""
     na = abs(2.0 * ch) + abs(2.0 * sh) + 2.0
+    r0 = abs(2.0 * ch) + abs(2.0 * sh) + 2.0
     na = max(na, 1.0)
     na = max(na, 1.0)
     na = max(na, 0.0)
@@ -286,14 +297,13 @@ def stiffness_cv_world(th, g, e, u, ch, sh):
     na = max(na, abs(ch) + abs(sh) + 1.0)
     na = max(na, 0.0)
     k = gain_cv_world(e)
-    km = abs(k[0])
-    km = max(km, abs(k[1]))
+    km = abs(k[1])
     km = max(km, abs(k[2]))
     km = max(km, abs(k[3]))
     km = max(km, abs(k[4]))
     km = max(km, abs(k[5]))
     km = max(km, abs(k[6]))
-    return max(na + g * km, th + 2.0 * na)
+    return max(g * (max(abs(k[0]), na) + math.sqrt(km * r0)), na, th + 2.0 * na)
 
 
 @jit
@@ -506,9 +516,15 @@ def velocity_information_ca_body(e):
 
 @jit
 def stiffness_ca_body(th, g, e, u, ch, sh):
-    """A bound on ``|λ|`` of the observer's Jacobian: ``‖A - g K C‖∞ ≤ ‖A‖∞ + g max|k_i|`` for
-    the estimate (the equation for ``S`` does not depend on ``ẑ``), and ``θ + 2‖A‖∞`` for ``S``."""
+    """A bound on ``|λ|`` of the observer's Jacobian. The estimate's block is ``M = A - g K C``
+    (the equation for ``S`` does not depend on ``ẑ``). ``A``'s first column is 0, so ``M``'s is
+    ``-g K``; with ``D = diag(1, d, …, d)`` the spectral radius is at most
+    ``‖D⁻¹MD‖∞ = max(|k0| + d r0, km/d + ‖A‖∞)`` (``r0`` the first row's sum of ``|A|``, ``km``
+    the largest ``|k_i|``, i > 0), least at ``d = sqrt(km/r0)``: ``max(|k0|, ‖A‖∞) + sqrt(km r0)``
+    (the row-sum bound itself, ``‖A‖∞ + km``, grows like the gain, which the floor lets reach
+    ``1/floor`` in directions the range does not see). ``S``: ``θ + 2‖A‖∞``."""
     na = 2.0 + 2.0
+    r0 = 2.0 + 2.0
     na = max(na, abs(u) + 1.0)
     na = max(na, abs(-u) + 1.0)
     na = max(na, abs(u) + 1.0)
@@ -520,8 +536,7 @@ def stiffness_ca_body(th, g, e, u, ch, sh):
     na = max(na, 1.0)
     na = max(na, 0.0)
     k = gain_ca_body(e)
-    km = abs(k[0])
-    km = max(km, abs(k[1]))
+    km = abs(k[1])
     km = max(km, abs(k[2]))
     km = max(km, abs(k[3]))
     km = max(km, abs(k[4]))
@@ -531,7 +546,7 @@ def stiffness_ca_body(th, g, e, u, ch, sh):
     km = max(km, abs(k[8]))
     km = max(km, abs(k[9]))
     km = max(km, abs(k[10]))
-    return max(na + g * km, th + 2.0 * na)
+    return max(g * (max(abs(k[0]), na) + math.sqrt(km * r0)), na, th + 2.0 * na)
 
 
 @jit
@@ -744,9 +759,15 @@ def velocity_information_ca_world(e):
 
 @jit
 def stiffness_ca_world(th, g, e, u, ch, sh):
-    """A bound on ``|λ|`` of the observer's Jacobian: ``‖A - g K C‖∞ ≤ ‖A‖∞ + g max|k_i|`` for
-    the estimate (the equation for ``S`` does not depend on ``ẑ``), and ``θ + 2‖A‖∞`` for ``S``."""
+    """A bound on ``|λ|`` of the observer's Jacobian. The estimate's block is ``M = A - g K C``
+    (the equation for ``S`` does not depend on ``ẑ``). ``A``'s first column is 0, so ``M``'s is
+    ``-g K``; with ``D = diag(1, d, …, d)`` the spectral radius is at most
+    ``‖D⁻¹MD‖∞ = max(|k0| + d r0, km/d + ‖A‖∞)`` (``r0`` the first row's sum of ``|A|``, ``km``
+    the largest ``|k_i|``, i > 0), least at ``d = sqrt(km/r0)``: ``max(|k0|, ‖A‖∞) + sqrt(km r0)``
+    (the row-sum bound itself, ``‖A‖∞ + km``, grows like the gain, which the floor lets reach
+    ``1/floor`` in directions the range does not see). ``S``: ``θ + 2‖A‖∞``."""
     na = abs(2.0 * ch) + abs(2.0 * sh) + 2.0
+    r0 = abs(2.0 * ch) + abs(2.0 * sh) + 2.0
     na = max(na, 1.0)
     na = max(na, 1.0)
     na = max(na, 1.0)
@@ -758,8 +779,7 @@ def stiffness_ca_world(th, g, e, u, ch, sh):
     na = max(na, 1.0)
     na = max(na, 0.0)
     k = gain_ca_world(e)
-    km = abs(k[0])
-    km = max(km, abs(k[1]))
+    km = abs(k[1])
     km = max(km, abs(k[2]))
     km = max(km, abs(k[3]))
     km = max(km, abs(k[4]))
@@ -769,4 +789,4 @@ def stiffness_ca_world(th, g, e, u, ch, sh):
     km = max(km, abs(k[8]))
     km = max(km, abs(k[9]))
     km = max(km, abs(k[10]))
-    return max(na + g * km, th + 2.0 * na)
+    return max(g * (max(abs(k[0]), na) + math.sqrt(km * r0)), na, th + 2.0 * na)

@@ -52,12 +52,13 @@ by row), then the count of consecutive rejected samples (continuous–discrete f
 from __future__ import annotations
 
 import math
-from typing import ClassVar, Literal
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
 from .._config import Frozen, Length
+from ..errors import ConfigError
 from .._jit import jit
 from ..units import Normalisation
 from . import _moving_target_kernels as K
@@ -142,8 +143,6 @@ class MovingTargetObserver(Frozen):
     weave_period: float = Field(2.0, gt=0.0, allow_inf_nan=False)
     weave_below: float = Field(1.0, ge=0.0, allow_inf_nan=False)
 
-    #: the largest state (11-state lift); the engine sizes a run's state from :attr:`size`
-    n_states: ClassVar[int] = n_total(11)
 
     @property
     def model(self) -> str:
@@ -163,11 +162,26 @@ class MovingTargetObserver(Frozen):
         return n_total(self.n_lift)
 
     @property
+    def n_states(self) -> int:
+        """What the engine integrates: :attr:`size` (36 or 78)."""
+        return self.size
+
+    @property
     def floor_rate(self) -> float:
         """``c = (θ + 2μ) f`` of ``S'``."""
         return (self.theta + 2.0 * symmetric_bound(self.model)) * self.floor
 
-    def pack(self, norm: Normalisation) -> tuple[int, np.ndarray]:
+    def pack(self, norm: Normalisation, standalone: bool = False) -> tuple[int, np.ndarray]:
+        """The kind and parameter row. The batch engine flies the body frame's continuous form;
+        the world frame (which needs the heading, not passed to observers by the engine) and the
+        continuous–discrete form (which needs an update at the sensor's samples) are components
+        for now: ``standalone=True`` packs them for use outside the engine."""
+        if not standalone and self.frame != "body":
+            raise ConfigError("observer.frame: 'world' needs the heading, which the batch engine does not give "
+                              "observers yet; the engine flies frame = 'body' (the turn rate only)")
+        if not standalone and self.form != "continuous":
+            raise ConfigError("observer.form: 'continuous_discrete' needs an update at the sensor's samples, "
+                              "which the batch engine does not make yet; the engine flies form = 'continuous'")
         p = np.zeros(N_PARAMS)
         p[P_THETA] = self.theta
         p[P_FLOOR_RATE] = self.floor_rate
@@ -203,14 +217,16 @@ class MovingTargetObserver(Frozen):
         return 1.0 / lo if lo > 0.0 else math.inf
 
     def stiffness(self, umax: float, norm: Normalisation | None = None) -> np.ndarray:
-        """Eigenvalues the RK4 step must resolve, conservatively: the half disk of radius
-        ``‖A‖∞ + gain bound`` (the error matrix) and the circle ``θ + 2‖A‖∞`` (the equation for ``S``),
-        as :meth:`loiter.observers.KalmanLikeObserver.stiffness`; along the trajectory the engine
-        evaluates :func:`local_stiffness`."""
-        A, _ = lift_matrices(self.model, u=umax)
+        """Eigenvalues the RK4 step must resolve at the start: the half disk of radius
+        ``‖A‖∞ + 1/s0`` (the error matrix with the initial gain ``S(0)⁻¹Cᵀ``) and the circle
+        ``θ + 2‖A‖∞`` (the equation for ``S``). The floor bounds the gain by ``1/min(s0, floor)``
+        for every input, but that bound (1000 at the default floor) is far above the gains flown;
+        along the trajectory the engine evaluates :func:`local_stiffness` at every step and flags
+        (then re-runs with a smaller step) a run whose gain grows out of RK4's region
+        (``step_unstable``), as for ``kalman_like`` without its floor."""
+        A, _ = lift_matrices(self.model.replace("world", "body"), u=umax)
         na = float(np.abs(A).sum(axis=1).max())
-        lo = min(self.s0, self.floor) if self.floor > 0.0 else self.s0
-        radius = na + 1.0 / lo
+        radius = na + 1.0 / self.s0
         phi = np.linspace(0.5 * np.pi, 1.5 * np.pi, 73)
         return np.concatenate([radius * np.exp(1j * phi), (self.theta + 2.0 * na) * np.exp(1j * phi)])
 
@@ -321,3 +337,25 @@ def local_stiffness(kind, p, e, u, ch, sh):
     if kind == MT_CA_BODY:
         return K.stiffness_ca_body(th, g, e, u, ch, sh)
     return K.stiffness_ca_world(th, g, e, u, ch, sh)
+
+
+# --- the engine's entries (observers.register): the body frame's continuous form ------------------
+
+@jit
+def engine_rates_cv(p, e, s, u, t):
+    return K.rates_cv_body(p[P_THETA], p[P_FLOOR_RATE], p[P_CONTINUOUS], e, s, u, 1.0, 0.0) + (0.0,)
+
+
+@jit
+def engine_rates_ca(p, e, s, u, t):
+    return K.rates_ca_body(p[P_THETA], p[P_FLOOR_RATE], p[P_CONTINUOUS], e, s, u, 1.0, 0.0) + (0.0,)
+
+
+@jit
+def engine_stiffness_cv(p, e, u, t):
+    return K.stiffness_cv_body(p[P_THETA], p[P_CONTINUOUS], e, u, 1.0, 0.0)
+
+
+@jit
+def engine_stiffness_ca(p, e, u, t):
+    return K.stiffness_ca_body(p[P_THETA], p[P_CONTINUOUS], e, u, 1.0, 0.0)
