@@ -256,6 +256,7 @@ def test_moving_target_figures(table):
         assert row["steady_max_m"] == pytest.approx(worst, abs=0.05), (case, row)
         assert row["saturated"] == pytest.approx(sat, abs=0.002), (case, row)
         assert row["velocity_error_ms"] < 0.03, (case, row)
+    assert table["target-0.3"]["velocity_error_after_capture_ms"] == pytest.approx(0.097, abs=0.005)
 
 
 def test_one_run_at_the_hardest_speed_converges_and_holds_the_circle():

@@ -44,16 +44,17 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
     z1, z2, z3 = observers.estimate(ek, ep, e, rho2, xt, yt)
     va = c * rvx + sn * rvy
     vl = -sn * rvx + c * rvy
+    u = guidance_control(lk, lp, z1, z2, z3, xt, yt, va, vl, t)
+    u_law = u
     if relative.is_relative(ek):  # a moving-target observer: the law flies relative to the estimated target
         u = relative.command(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t)
-    else:
-        u = guidance_control(lk, lp, z1, z2, z3, xt, yt, va, vl, t)
     w, dw = vehicle.turn_rate(veh, u, y[IW])
     s = rho2 if continuous else s_held
     de = observers.rates(ek, ep, e, s, w, t)
     # the local stiffness (stage 1 keeps it; the other stages drop it and the compiler with them)
     lam = max(observers.stiffness(ek, ep, e, w, t)
-              + guidance_loop_rate(lk, lp, z1, z2, z3, xt, yt, va, vl, t, u, observers.feeds_back_input(ek)),
+              + guidance_loop_rate(lk, lp, z1, z2, z3, xt, yt, va, vl, t, u_law, observers.feeds_back_input(ek))
+              * relative.factor_bound(ek, ep),
               vehicle.stiffness(veh))
     return (c + wx, sn + wy, w, -w * sn, w * c, dw) + de, u, xt, yt, rho2, lam
 

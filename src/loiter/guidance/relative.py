@@ -105,6 +105,27 @@ def command(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
     return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
 
 
+def factor_bound(ek, ep):
+    """For the engine's step check: the law's loop rate is scaled by at most the largest turn-rate
+    factor ``V³/(1 - w~1) ≤ (1 + w_max)³/(1 - w_max)`` for a moving-target observer (1 otherwise:
+    the factor is then the exact 1.0, and the product leaves the other runs' numbers alone)."""
+    if is_relative(ek):
+        wm = ep[mt.P_WMAX]
+        return (1.0 + wm) ** 3 / (1.0 - wm)
+    return 1.0
+
+
+@overload(factor_bound, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
+def _factor_bound(ek, ep):
+    def impl(ek, ep):
+        if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
+            wm = ep[mt.P_WMAX]
+            return (1.0 + wm) ** 3 / (1.0 - wm)
+        return 1.0
+
+    return impl
+
+
 @overload(is_relative, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
 def _is_relative(ek):
     def impl(ek):

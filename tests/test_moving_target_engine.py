@@ -1,0 +1,82 @@
+"""The moving-target observers in the batch engine: RK4 against the ``solve_ivp`` reference path,
+the fixed-kinds kernel against the generic one, the refusal of the forms the engine cannot fly, and
+the shipped scenario. Normalised unit vehicle (airspeed 1 m/s, turn radius 1 m) unless said."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import loiter
+from loiter import Scenario, engine
+from loiter.errors import ConfigError
+from loiter.simulate import Prepared
+
+UNIT = {"speed": 1.0, "turn_radius": 1.0}
+BASE = {"vehicle": UNIT, "run.dt": 1e-3, "run.horizon": 4.0, "run.stride": 4000, "run.rtol": 1e-12,
+        "run.atol": 1e-12, "initial.position": [[-3.0, 1.5], [2.0, -2.5]], "initial.heading": [0.0, 114.59],
+        "target": {"kind": "constant_velocity", "velocity": [0.2, -0.1]}, "guidance": {"law": "fast"}}
+
+MODELS = {"constant_velocity": 36, "constant_acceleration": 78}
+
+
+def scenario(model, **over):
+    return Scenario().replace(**{**BASE, "observer": {"kind": "moving_target", "target_model": model}, **over})
+
+
+def final_state(ds):
+    R = ds.attrs["loiter_radius_m"]
+    return np.concatenate([ds.x.values[:, -1:] / R, ds.y.values[:, -1:] / R, ds.theta.values[:, -1:],
+                           ds.zhat.values[:, -1, :]], axis=1)
+
+
+@pytest.mark.parametrize("model", list(MODELS))
+def test_engine_and_solve_ivp_agree_on_the_moving_target_observers(model):
+    """RK4 at dt = 1e-3 R/v and DOP853 (rtol 1e-12) on the same compiled right-hand side, over 4 R/v
+    from two starts, the fast law flown relative to the estimated target: the fast law's saturations
+    are kinks where RK4 loses its order locally, so the bound is that of the other kinked laws
+    (1e-6, tests/test_engine_agreement.py)."""
+    sc = scenario(model)
+    assert Prepared(sc).width == engine.state_width(MODELS[model])
+    a = final_state(loiter.simulate(sc, integrator="rk4"))
+    b = final_state(loiter.simulate(sc, integrator="reference"))
+    assert np.all(np.isfinite(a))
+    err = np.max(np.abs(a - b) / (1.0 + np.abs(b)))
+    assert err < 1e-6, err
+
+
+def _fly(kernel, a, n):
+    rec = np.full((n, a.n_steps // a.stride + 1, engine.N_REC), np.nan)
+    met = np.full((n, engine.N_MET), np.nan)
+    st = np.zeros(n, np.int8)
+    kernel(a, rec, met, st)
+    return rec, met, st
+
+
+def test_fixed_kinds_kernel_flies_the_moving_target_observer_like_the_generic_one():
+    """The kernel compiled for the kinds (the lanes vectorised across runs) and the generic kernel give
+    the same numbers, bitwise, on 20 starts of the constant-velocity observer."""
+    n = 20
+    rng = np.random.default_rng(5)
+    sc = scenario("constant_velocity", **{"initial.position": rng.uniform(-4, 4, (n, 2)).tolist(),
+                                          "initial.heading": 30.0, "run.horizon": 20.0, "run.dt": 0.01,
+                                          "run.stride": 100})
+    pre = Prepared(sc)
+    a = pre.args(pre.y0, np.arange(n))
+    generic = _fly(engine.kernel(a.tk, a.ek, a.lk, 0, fixed_kinds=False, width=pre.width), a, n)
+    fixed = _fly(engine.kernel(a.tk, a.ek, a.lk, 0, fixed_kinds=True, width=pre.width), a, n)
+    for x, y in zip(generic, fixed):
+        assert np.array_equal(x, y, equal_nan=True)
+    assert np.isfinite(generic[0][:, -1]).all()
+
+
+@pytest.mark.parametrize("over, field", [({"frame": "world"}, "observer.frame"),
+                                         ({"form": "continuous_discrete"}, "observer.form")])
+def test_the_engine_refuses_the_forms_it_cannot_fly_in_one_line(over, field):
+    sc = Scenario().replace(**{**BASE, "observer": {"kind": "moving_target", **over}})
+    with pytest.raises(ConfigError, match=field):
+        Prepared(sc)
+
+
+def test_other_observers_keep_the_width_of_fifteen():
+    assert Prepared(Scenario()).width == 15
