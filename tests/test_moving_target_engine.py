@@ -30,19 +30,23 @@ def final_state(ds):
                            ds.zhat.values[:, -1, :]], axis=1)
 
 
-@pytest.mark.parametrize("model", list(MODELS))
-def test_engine_and_solve_ivp_agree_on_the_moving_target_observers(model):
+@pytest.mark.parametrize("model, weave", [("constant_velocity", 0.0), ("constant_velocity", 0.5),
+                                          ("constant_acceleration", 0.5)])
+def test_engine_and_solve_ivp_agree_on_the_moving_target_observers(model, weave):
     """RK4 at dt = 1e-3 R/v and DOP853 (rtol 1e-12) on the same compiled right-hand side, over 4 R/v
-    from two starts, the fast law flown relative to the estimated target: the fast law's saturations
-    are kinks where RK4 loses its order locally, so the bound is that of the other kinked laws
-    (1e-6, tests/test_engine_agreement.py)."""
-    sc = scenario(model)
+    from two starts, the fast law flown relative to the estimated target. Without the weave the
+    right-hand side has kinks only (the fast law's and the turn limit's saturations, the cap on the
+    estimated speed), where RK4 loses its order locally: the bound of the other kinked laws, 1e-6
+    (tests/test_engine_agreement.py). The weave switches on and off where the velocity information
+    crosses its threshold — a jump of the command within a step, which costs O(dt) once: the bound
+    of the gain schedule's jump, 1e-4."""
+    sc = scenario(model, observer={"kind": "moving_target", "target_model": model, "weave_amplitude": weave})
     assert Prepared(sc).width == engine.state_width(MODELS[model])
     a = final_state(loiter.simulate(sc, integrator="rk4"))
     b = final_state(loiter.simulate(sc, integrator="reference"))
     assert np.all(np.isfinite(a))
     err = np.max(np.abs(a - b) / (1.0 + np.abs(b)))
-    assert err < 1e-6, err
+    assert err < (1e-4 if weave > 0 else 1e-6), err
 
 
 def _fly(kernel, a, n):
@@ -80,3 +84,16 @@ def test_the_engine_refuses_the_forms_it_cannot_fly_in_one_line(over, field):
 
 def test_other_observers_keep_the_width_of_fifteen():
     assert Prepared(Scenario()).width == 15
+
+
+@pytest.mark.slow
+def test_shipped_scenario_holds_the_documented_steady_error():
+    """docs/moving-target.md: the shipped scenario (0.3 v, noisy 10 Hz range, one far start) in the
+    batch engine: converged at the scenario's step, steady mean |ρ - R| 0.246 m."""
+    from loiter.scenario import load_scenario
+    from loiter.shipped import resolve_scenario
+
+    ds = loiter.simulate(load_scenario(resolve_scenario("moving-target-estimated")))
+    R = ds.attrs["loiter_radius_m"]
+    assert ds["dt_used"].values[0] == pytest.approx(0.025)
+    assert ds["steady_mean_abs_radius_error"].values[0] * R == pytest.approx(0.246, abs=0.01)
