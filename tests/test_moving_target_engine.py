@@ -94,6 +94,5 @@ def test_shipped_scenario_holds_the_documented_steady_error():
     from loiter.shipped import resolve_scenario
 
     ds = loiter.simulate(load_scenario(resolve_scenario("moving-target-estimated")))
-    R = ds.attrs["loiter_radius_m"]
-    assert ds["dt_used"].values[0] == pytest.approx(0.025)
-    assert ds["steady_mean_abs_radius_error"].values[0] * R == pytest.approx(0.246, abs=0.01)
+    assert ds["dt_used"].values[0] == pytest.approx(0.025)  # seconds: no re-run at a smaller step
+    assert ds["steady_mean_abs_radius_error"].values[0] == pytest.approx(0.246, abs=0.01)  # metres

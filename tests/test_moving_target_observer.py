@@ -311,3 +311,18 @@ def test_local_stiffness_bounds_the_spectral_radius_of_the_observers_jacobian(ki
         rho_S = np.abs(-0.5 - ev[:, None] - ev[None, :]).max()
         bound = mt.local_stiffness(kind, p, e, u, math.cos(theta), math.sin(theta))
         assert rho_est <= bound * (1 + 1e-12) and rho_S <= bound * (1 + 1e-12)
+
+
+def test_the_floor_constant_and_its_price_for_the_11_state_lift():
+    """docs/theory.md §9.5: ``μ = λmax((A0 + A0ᵀ)/2)`` is 1.62 (7 states) and 1.86 (11 states); where
+    ``S`` sits at the floor, ``V' ≤ 2μV`` is all that is left, and with θ = 1 and the default floor
+    the 11-state error grows without bound along the same turning flight on which θ = 0.5 converges."""
+    assert mt.symmetric_bound("cv_body") == pytest.approx(1.62, abs=0.005)
+    assert mt.symmetric_bound("ca_body") == pytest.approx(1.86, abs=0.005)
+    assert mt.symmetric_bound("cv_world") == mt.symmetric_bound("cv_body")
+    obs = mt.MovingTargetObserver(target_model="constant_acceleration", theta=1.0, floor=1e-3)
+    ts, X, E = integrate_observer(obs, np.concatenate([D0, [TH0], W0, A0_]),
+                                  obs.initial_state(np.array([D0 @ D0, 0.0, 0.0])), T=80.0, n=9)
+    Z = truth_lift(ts, X, 11, "body")
+    err = np.abs(E[:11] - Z).max(axis=0)
+    assert err[-1] > 100.0 * err[0]
