@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import engine, metrics
+from . import engine, metrics, observers
 from .errors import ConfigError
 from .guidance import CustomLaw
 from .guidance.custom import CustomLawError, check_numba_return_type
@@ -96,10 +96,10 @@ def _custom_engine(law: CustomLaw, pre: "Prepared"):
             sigs = [s for s in fn.nopython_signatures if s.args == f64] or fn.nopython_signatures
             if sigs:
                 check_numba_return_type(sigs[0].return_type, law.label)
-            kernel, deriv = engine.custom_kernel(_guarded(fn), pre.tk, pre.ek, compiled=True)
+            kernel, deriv = engine.custom_kernel(_guarded(fn), pre.tk, pre.ek, compiled=True, width=pre.width)
             try:
-                deriv(0.0, pre.y0[0].copy(), np.empty(engine.N_STATE), 0.0, True, 0.0, 0.0, pre.veh[0], pre.tk,
-                      pre.tp[0], pre.wind[0], pre.ek, pre.ep[0], pre.lk, pre.lp[0])
+                deriv(0.0, pre.y0[0].copy(), np.empty(pre.width), 0.0, True, 0.0, 0.0, pre.veh[0], pre.tk,
+                      pre.tp[0], pre.wind[0], pre.ek, pre.ep[0], pre.lk, pre.lp[0], (0.0,) * pre.width)
             except numba.core.errors.NumbaError as exc:
                 compiled, reason = False, exc
         if not compiled:
@@ -107,7 +107,7 @@ def _custom_engine(law: CustomLaw, pre: "Prepared"):
             warnings.warn(f"guidance law {law.label!r} could not be compiled by numba "
                           f"({type(reason).__name__}: {first[0] if first else ''}); running it in the "
                           "interpreter (same results, much slower)", stacklevel=3)
-            kernel, deriv = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False)
+            kernel, deriv = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False, width=pre.width)
         _KERNELS[key] = (law, kernel, deriv, compiled)  # the law keeps its function (and so its id) alive
     return _KERNELS[key][1:3]
 
@@ -122,7 +122,7 @@ def _explain_custom_failures(pre: Prepared, status: np.ndarray, met: np.ndarray)
     if not isinstance(law, CustomLaw) or not bad.size or not _KERNELS[(id(law.fn), pre.tk, pre.ek)][3]:
         return
     i = int(bad[0])
-    kernel = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False)[0]
+    kernel = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False, width=pre.width)[0]
     p = pre
     t_end = met[i, engine.MET_FIELDS.index("t_end")]
     if np.isfinite(t_end):  # fly only up to where the run went non-finite (the interpreter is slow)
@@ -132,7 +132,7 @@ def _explain_custom_failures(pre: Prepared, status: np.ndarray, met: np.ndarray)
     n_rec = p.n_steps // p.stride + 1
     rec, met1, st = np.full((1, n_rec, engine.N_REC), np.nan), np.full((1, engine.N_MET), np.nan), np.zeros(1, np.int8)
     try:
-        kernel(*p.args(pre.y0[i:i + 1], np.array([i], dtype=np.int64)), rec, met1, st)
+        kernel(p.args(pre.y0[i:i + 1], np.array([i], dtype=np.int64)), rec, met1, st)
     except CustomLawError as exc:
         raise CustomLawError(f"{exc} (run {i}; {bad.size} of {status.size} runs ended non_finite)") from exc.__cause__
 
@@ -211,6 +211,11 @@ class Prepared:
         self.wind = sc.wind.pack(norm)[None, :]
         self.sp = sc.sensor.pack(norm)[None, :]
         self.ek, ep = sc.observer.pack(norm)
+        if observers.n_states(self.ek) != sc.observer.n_states:
+            raise RuntimeError(f"observer {sc.observer.kind!r}: its config declares {sc.observer.n_states} states, "
+                               f"its registration {observers.n_states(self.ek)}")
+        #: the length of the engine's state for this run (set by the observer, see engine.state_width)
+        self.width = engine.state_width(sc.observer.n_states)
         self.ep = ep[None, :]
         self.lk, lp = law.pack(norm, float(self.veh[0, 0]))
         self.lp = lp[None, :]
@@ -232,11 +237,22 @@ class Prepared:
         h.tick = 2 * self.tick
         return h
 
-    def args(self, y0, run_ids):
-        return (y0, run_ids, np.uint64(self.seed), self.veh, self.tk, self.tp, self.wind, self.sp,
-                self.ek, self.ep, self.lk, self.lp, self.sigma, self.dt, self.n_steps, self.tick,
-                self.stride, self.tol, self.hold, self.window_start,
-                float(self.scenario.run.divergence_radius), False)
+    def args(self, y0, run_ids, rows: dict | None = None, **fields) -> engine.RunArgs:
+        """The engine's packed argument (:class:`loiter.engine.RunArgs`) for the runs with initial states
+        ``y0`` and global ids ``run_ids``: this prepared scenario's parameter rows (or ``rows``, by
+        name: per-run rows of a sweep) and fields; ``fields`` overrides any of them by name
+        (``tol=``, ``hold=``, ``stride=``, ``early_stop=``)."""
+        base = dict(y0=y0, run_ids=run_ids, seed=self.seed, veh=self.veh, tk=self.tk, tp=self.tp, wind=self.wind,
+                    sp=self.sp, ek=self.ek, ep=self.ep, lk=self.lk, lp=self.lp, sigma=self.sigma, dt=self.dt,
+                    n_steps=self.n_steps, tick=self.tick, stride=self.stride, tol=self.tol, hold=self.hold,
+                    window_start=self.window_start, div_radius=float(self.scenario.run.divergence_radius),
+                    early_stop=False)
+        base.update(rows or {})
+        unknown = set(fields) - set(base)
+        if unknown:
+            raise TypeError(f"Prepared.args: unknown field(s) {sorted(unknown)}")
+        base.update(fields)
+        return engine.run_args(**base)
 
 
 def initial_states(sc: Scenario, law) -> np.ndarray:
@@ -244,14 +260,14 @@ def initial_states(sc: Scenario, law) -> np.ndarray:
     norm = sc.normalisation()
     pos, head = sc.initial.arrays()
     n = len(head)
-    y0 = np.zeros((n, engine.N_STATE))
+    y0 = np.zeros((n, engine.state_width(sc.observer.n_states)))
     y0[:, engine.IX:engine.IY + 1] = pos / norm.length
     y0[:, engine.ITH] = head
     y0[:, engine.IC] = np.cos(head)
     y0[:, engine.IS] = np.sin(head)
     tk, tp = sc.target.pack(norm)
     xT, yT, _, _ = target_state(tk, tp, 0.0)
-    px, py = y0[:, 0] - xT, y0[:, 1] - yT
+    px, py = y0[:, engine.IX] - xT, y0[:, engine.IY] - yT
     c, s = np.cos(head), np.sin(head)
     xt, yt = c * px + s * py, -s * px + c * py
     est = sc.estimate
@@ -308,27 +324,25 @@ def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str
     n = pre.y0.shape[0]
     check_recording(pre, n)  # before compiling or allocating anything
     kernel, deriv = _custom_engine(pre.guidance, pre) if isinstance(pre.guidance, CustomLaw) else (
-        engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps), None)
+        engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps, width=pre.width), None)
     run_ids = np.arange(n, dtype=np.int64)
     n_rec = pre.n_steps // pre.stride + 1
     rec = np.full((n, n_rec, engine.N_REC), np.nan)
     met = np.full((n, engine.N_MET), np.nan)
     status = np.zeros(n, dtype=np.int8)
     if integrator == "rk4":
-        kernel(*pre.args(pre.y0, run_ids), rec, met, status)
+        kernel(pre.args(pre.y0, run_ids), rec, met, status)
 
         def rerun(p, ids):
             r, m, st = rec[ids], met[ids], status[ids]
-            kernel(*p.args(pre.y0[ids], run_ids[ids]), r, m, st)
+            kernel(p.args(pre.y0[ids], run_ids[ids]), r, m, st)
             rec[ids], met[ids], status[ids] = r, m, st
 
         rerun_step_unstable(pre, status, rerun, sc.name)
         _explain_custom_failures(pre, status, met)
     else:
+        args = pre.args(pre.y0, run_ids)
         for i in range(n):
-            rec[i] = engine.run_reference(pre.y0[i], i, np.uint64(pre.seed), pre.veh[0], pre.tk, pre.tp[0],
-                                          pre.wind[0], pre.sp[0], pre.ek, pre.ep[0], pre.lk, pre.lp[0],
-                                          pre.dt, pre.n_steps, pre.tick, pre.stride, sc.run.rtol,
-                                          sc.run.atol, derivative_fn=deriv)
+            rec[i] = engine.run_reference(args, i, sc.run.rtol, sc.run.atol, derivative_fn=deriv)
         met, status = metrics.from_recording(rec, pre)
     return build_dataset(sc, pre, rec, met, status, integrator)

@@ -55,7 +55,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .. import engine
+from ..engine import layout
 from .._version import version
 from ..batch import Batch
 from .compare_suite import (
@@ -80,7 +80,7 @@ from .quantile import failure_quantile
 __all__ = ["KEY_COLUMNS", "SUMMARY_FIELDS", "CompareSuite", "compare_document", "default_suite_path",
            "format_markdown", "load_suite", "run_compare", "suite_from_dict", "to_dataframe", "write_outputs"]
 
-_M = {name: i for i, name in enumerate(engine.MET_FIELDS)}
+_M = {name: i for i, name in enumerate(layout.MET_FIELDS)}
 
 # --- running --------------------------------------------------------------------------------------
 
@@ -143,7 +143,7 @@ def _run_cell(cell: _Cell, suite: CompareSuite, entry: ScenarioEntry, n: int) ->
 
 
 _RUN_ATTRS = {
-    "status": {"long_name": f"run status at the tolerance ({', '.join(f'{k}: {v}' for k, v in engine.STATUS.items())})"},
+    "status": {"long_name": f"run status at the tolerance ({', '.join(f'{k}: {v}' for k, v in layout.STATUS.items())})"},
     "settle_time": {"units": "s", "long_name": "time from which the run stays within tolerance (NaN: never)"},
     "capture_status": {"long_name": "run status at the capture tolerance"},
     "capture_time": {"units": "s", "long_name": "time from which the run stays within the capture tolerance"},
@@ -178,10 +178,10 @@ _SUMMARY_ATTRS = {
 
 def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
     st = runs["status"]
-    ok = st == engine.CONVERGED
-    finished = (st == engine.CONVERGED) | (st == engine.NOT_CONVERGED)
+    ok = st == layout.CONVERGED
+    finished = (st == layout.CONVERGED) | (st == layout.NOT_CONVERGED)
     settle = np.where(ok, runs["settle_time"], np.inf)
-    capture = np.where(runs["capture_status"] == engine.CONVERGED, runs["capture_time"], np.inf)
+    capture = np.where(runs["capture_status"] == layout.CONVERGED, runs["capture_time"], np.inf)
 
     def over(name, fn):
         vals = runs[name][finished]
@@ -192,7 +192,7 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
         "failed": float(1.0 - ok.mean()),
         "settle_time_median": failure_quantile(settle, 0.5),
         "settle_time_p90": failure_quantile(settle, 0.9),
-        "capture_failed": float(1.0 - (runs["capture_status"] == engine.CONVERGED).mean()),
+        "capture_failed": float(1.0 - (runs["capture_status"] == layout.CONVERGED).mean()),
         "capture_time_median": failure_quantile(capture, 0.5),
         "steady_mean_error": over("steady_mean_error", np.median),
         "steady_max_error": over("steady_max_error", np.median),

@@ -37,7 +37,7 @@ import time
 import numpy as np
 import xarray as xr
 
-from .. import engine
+from ..engine import layout
 from .._version import version
 from ..batch import Batch
 from ..document import Block, Document, Table
@@ -99,8 +99,8 @@ def _scenario(guidance: dict, observer: dict, sensor: dict | None, horizon: floa
 
 def _fly(sc: Scenario, x: np.ndarray, y: np.ndarray, tol: float | None = None):
     met, status = Batch(sc, x, y).run(early_stop=True, hold=2.0 * math.pi, tol=tol)
-    settle = np.where(status == engine.CONVERGED, met[:, 0], np.nan)
-    switches = met[:, engine.MET_FIELDS.index("sign_changes")] / met[:, engine.MET_FIELDS.index("t_end")]
+    settle = np.where(status == layout.CONVERGED, met[:, 0], np.nan)
+    switches = met[:, layout.MET_FIELDS.index("sign_changes")] / met[:, layout.MET_FIELDS.index("t_end")]
     return settle, status, switches
 
 
