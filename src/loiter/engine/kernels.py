@@ -115,8 +115,11 @@ def _compile_fixed(TK, EK, LK, WIDTH, namespace: dict | None = None):
     rebinds the functions it calls (a user's law: not cached)."""
     ZEROS = (0.0,) * WIDTH
 
-    # a closure: numba freezes TK, EK, LK, ZEROS as constants (and keys its disk cache on them);
-    # run_group and the components are inlined by LLVM, so the constants reach the dispatch on the kinds
+    # a closure: numba freezes TK, EK, LK, ZEROS as constants (and keys its disk cache on them). The
+    # kinds go to run_group as int64 values, not literals: run_group is then the generic kernel's own
+    # compilation (no second typing of the whole loop for literal kinds, ~3x less compile time), and
+    # LLVM, which inlines it, still sees the constants and folds the dispatch on the kinds
+    # (bitwise the same numbers, tests/test_lanes.py)
     def run_batch_fixed(a, rec, met, status):
         if a.y0.shape[1] != len(ZEROS):
             raise ValueError("RunArgs.y0 does not have the kernel's state width")
@@ -125,7 +128,8 @@ def _compile_fixed(TK, EK, LK, WIDTH, namespace: dict | None = None):
         for g in prange(-(-n // size)):
             r0 = g * size
             r1 = min(n, r0 + size)
-            run_group(workspace(r0, r1, a, ZEROS), r0, r1, a, ZEROS, TK, EK, LK, rec, met, status)
+            run_group(workspace(r0, r1, a, ZEROS), r0, r1, a, ZEROS, np.int64(TK), np.int64(EK), np.int64(LK), rec,
+                      met, status)
 
     if namespace is None:
         return jit(hot=False, parallel=True)(run_batch_fixed)
