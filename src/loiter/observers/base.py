@@ -7,9 +7,18 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from .._config import Frozen
+from .._jit import jit
 from ..units import Normalisation
 
 N_PARAMS = 16
+
+
+@jit
+def prediction(z1, z2, z3, u):
+    """The embedding's own dynamics at ``ẑ`` with input ``u``: ``A(u) ẑ + b = (2 ẑ2, u ẑ3 + 1, -u ẑ2)``
+    (``A(u) = [[0, 2, 0], [0, 0, u], [0, -u, 0]]``, ``b = (0, 1, 0)``; paper eq. 7), what every observer
+    of the embedding predicts before its innovation term."""
+    return 2.0 * z2, u * z3 + 1.0, -u * z2
 STATE_FEEDBACK = 0
 
 

@@ -76,7 +76,7 @@ from scipy.linalg import expm
 from .._config import Area, Frozen, Time
 from .._jit import jit
 from ..units import Normalisation
-from .base import N_PARAMS
+from .base import N_PARAMS, prediction
 
 EKF = 31
 
@@ -232,9 +232,10 @@ def rates(p, e, s, u, t):
     p23 = e[X23]
     p33 = e[X33]
     # in state order: ẑ, then X11, X12, X13, X22, X23, X33
-    return (2.0 * e[1] - k1 * innov,
-            u * e[2] + 1.0 - k2 * innov,
-            -u * e[1] - k3 * innov,
+    f1, f2, f3 = prediction(e[0], e[1], e[2], u)
+    return (f1 - k1 * innov,
+            f2 - k2 * innov,
+            f3 - k3 * innov,
             (4.0 * p12 - p11 * p11 * ri) / (sg * sg),
             (2.0 * p22 + u * p13 - p11 * p12 * ri) / sg,
             (2.0 * p23 - u * p12 - p11 * p13 * ri) / sg,

@@ -64,7 +64,7 @@ from pydantic import Field
 from .._config import Frozen
 from .._jit import jit
 from ..units import Normalisation
-from .base import N_PARAMS
+from .base import N_PARAMS, prediction
 
 KALMAN_LIKE = 30
 
@@ -155,9 +155,10 @@ def rates(p, e, s, u, t):
     innov = e[0] - s
     a11, a12, a13, a22, a23, a33 = e[S11], e[S12], e[S13], e[S22], e[S23], e[S33]
     # in state order: ẑ, then S11, S12, S13, S22, S23, S33
-    return (2.0 * e[1] - k1 * innov,
-            u * e[2] + 1.0 - k2 * innov,
-            -u * e[1] - k3 * innov,
+    f1, f2, f3 = prediction(e[0], e[1], e[2], u)
+    return (f1 - k1 * innov,
+            f2 - k2 * innov,
+            f3 - k3 * innov,
             -th * a11 + 1.0 + c,
             -th * a12 - 2.0 * a11 + u * a13,
             -th * a13 - u * a12,

@@ -17,7 +17,7 @@ from pydantic import Field
 from .._config import Frozen, Time
 from .._jit import jit
 from ..units import Normalisation
-from .base import N_PARAMS
+from .base import N_PARAMS, prediction
 
 LUENBERGER = 1
 
@@ -68,7 +68,8 @@ def rates(p, e, s, u, t):
     """Paper eq. (8): ``ẑ' = A ẑ + u B ẑ + b - K (ẑ1 - s)``, ``K = (α, 2, 0)``."""
     alpha = luenberger_alpha(p, t)
     innov = e[0] - s
-    return 2.0 * e[1] - alpha * innov, u * e[2] + 1.0 - 2.0 * innov, -u * e[1]
+    f1, f2, f3 = prediction(e[0], e[1], e[2], u)
+    return f1 - alpha * innov, f2 - 2.0 * innov, f3
 
 
 @jit
