@@ -14,10 +14,15 @@ after their first compilation.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
 from loiter import Scenario
+
+# no background compiles of fixed-kinds kernels from the suite (tests/test_kernel_policy.py turns it on)
+os.environ.setdefault("LOITER_BACKGROUND_COMPILE", "0")
 
 #: A vehicle for which SI and normalised units coincide.
 UNIT_VEHICLE = {"speed": 1.0, "turn_radius": 1.0}

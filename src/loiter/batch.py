@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import engine
+from . import _kernels, engine
 from .errors import ConfigError
 from .scenario import Scenario
 from .simulate import Prepared, check_memory, rerun_step_unstable
@@ -127,7 +127,8 @@ class Batch:
         ``early_stop`` ends a run once it has stayed on the loiter for ``hold`` (default one
         revolution, 2π); ``tol`` overrides the scenario's tolerance (fraction of ``R``);
         ``fixed_kinds`` forces (``True``) or forbids (``False``) the kernel compiled for this
-        scenario's component kinds (default: for large jobs, :func:`loiter.engine.kernel`).
+        scenario's component kinds (default: the policy of :mod:`loiter._kernels` — the fixed-kinds
+        kernel whenever it is compiled or cached on disk, or the job is large).
         """
         ids = np.arange(self.n) if run_ids is None else np.asarray(run_ids, np.int64)
         pre = self.pre
@@ -135,18 +136,22 @@ class Batch:
         n = ids.size
         met = np.full((n, engine.N_MET), np.nan)
         status = np.zeros(n, np.int8)
-        kernel = engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps, fixed_kinds)
+        kernel = None
 
         def run(p, sub):
             """The runs ``ids[sub]`` with the prepared step ``p``, results into ``met``/``status``."""
+            nonlocal kernel
             sel = {r: (self.rows[r][ids[sub]] if self.rows[r].shape[0] > 1 else self.rows[r]) for r in _ROWS}
             rec = np.full((sub.size, 1, engine.N_REC), np.nan)
             m = np.full((sub.size, engine.N_MET), np.nan)
             st = np.zeros(sub.size, np.int8)
-            kernel(y0[sub], self.run_ids[ids[sub]], np.uint64(p.seed), sel["veh"], p.tk, sel["tp"],
-                   sel["wind"], sel["sp"], p.ek, sel["ep"], p.lk, sel["lp"], p.sigma, p.dt, p.n_steps,
-                   p.tick, p.n_steps + 1, p.tol if tol is None else tol, p.hold if hold is None else hold,
-                   p.window_start, float(self.scenario.run.divergence_radius), early_stop, rec, m, st)
+            args = (y0[sub], self.run_ids[ids[sub]], np.uint64(p.seed), sel["veh"], p.tk, sel["tp"],
+                    sel["wind"], sel["sp"], p.ek, sel["ep"], p.lk, sel["lp"], p.sigma, p.dt, p.n_steps,
+                    p.tick, p.n_steps + 1, p.tol if tol is None else tol, p.hold if hold is None else hold,
+                    p.window_start, float(self.scenario.run.divergence_radius), early_stop, rec, m, st)
+            if kernel is None:  # the policy: loiter._kernels
+                kernel = _kernels.choose(pre.tk, pre.ek, pre.lk, n * pre.n_steps, args, fixed_kinds)
+            kernel(*args)
             met[sub], status[sub] = m, st
 
         run(pre, np.arange(n))

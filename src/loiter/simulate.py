@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import engine, metrics
+from . import _kernels, engine, metrics
 from .errors import ConfigError
 from .guidance import CustomLaw
 from .guidance.custom import CustomLawError, check_numba_return_type
@@ -307,13 +307,18 @@ def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str
     pre = Prepared(sc, guidance)
     n = pre.y0.shape[0]
     check_recording(pre, n)  # before compiling or allocating anything
-    kernel, deriv = _custom_engine(pre.guidance, pre) if isinstance(pre.guidance, CustomLaw) else (
-        engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps), None)
     run_ids = np.arange(n, dtype=np.int64)
     n_rec = pre.n_steps // pre.stride + 1
     rec = np.full((n, n_rec, engine.N_REC), np.nan)
     met = np.full((n, engine.N_MET), np.nan)
     status = np.zeros(n, dtype=np.int8)
+    if isinstance(pre.guidance, CustomLaw):
+        kernel, deriv = _custom_engine(pre.guidance, pre)
+    elif integrator == "rk4":  # the kernel policy: loiter._kernels
+        kernel, deriv = _kernels.choose(pre.tk, pre.ek, pre.lk, n * pre.n_steps,
+                                        (*pre.args(pre.y0, run_ids), rec, met, status)), None
+    else:
+        kernel, deriv = None, None
     if integrator == "rk4":
         kernel(*pre.args(pre.y0, run_ids), rec, met, status)
 

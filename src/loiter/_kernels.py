@@ -1,0 +1,257 @@
+"""Which compiled kernel runs a batch, and what happens while a kernel compiles.
+
+Two kernels give the same numbers bit for bit (``tests/test_lanes.py``): the generic
+:func:`loiter.engine.run_batch`, one compilation for every combination of component kinds, and
+:func:`loiter.engine.kernel_for` the kinds, the same source with the kinds as constants, which
+vectorises across runs. Both are cached on disk (numba ``cache=True``, :mod:`loiter._jit`); a
+cached kernel loads in a fraction of a second. The policy (:func:`choose`), in order:
+
+1. ``fixed_kinds=True`` / ``False`` asked for: that kernel;
+2. the fixed-kinds kernel is compiled in this process, or is in the disk cache for these argument
+   types: it, at every batch size;
+3. the job is large (``work`` ≥ :data:`COMPILE_NOW_WORK` trajectory-steps, where the generic
+   kernel would take longer than compiling the fixed-kinds one): compile the fixed-kinds kernel
+   now (one line says so) and run it;
+4. nothing is compiled yet (a fresh install, or an edited component): compile the fixed-kinds
+   kernel now — from nothing it is the cheaper of the two (about 41 s of CPU against 57 s for the
+   generic kernel on a 2-core AMD EPYC) and it runs faster;
+5. otherwise (a small job, the generic kernel cached, the fixed-kinds one not): the generic kernel
+   runs now, and a background process compiles the fixed-kinds kernel into the disk cache for the
+   next run (:func:`compile_in_background`, at low priority, once per kinds;
+   ``LOITER_BACKGROUND_COMPILE=0`` turns it off).
+
+A compile longer than a moment says so in one line on the ``loiter`` logger (what it compiles,
+roughly how long it takes here — from the last compile on this machine, else a default), with a
+progress bar on a terminal (:func:`announce`).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import logging
+import os
+import pickle
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+log = logging.getLogger("loiter")
+
+#: trajectory-steps from which a job compiles the fixed-kinds kernel at once rather than run the
+#: generic one: the fixed-kinds compile costs about 8 s of CPU after the generic kernel is loaded
+#: (measured on a 2-core AMD EPYC), in which the generic kernel integrates ~5e7 trajectory-steps
+COMPILE_NOW_WORK = 5e7
+
+#: CPU seconds a compile takes when this machine has no record of it yet (2-core AMD EPYC,
+#: docs/batch-engine.md "Where the time goes"): the generic kernel from nothing, the fixed-kinds
+#: kernel once the generic one is cached (its lane loop is then loaded) and from nothing
+DEFAULT_COMPILE_CPU_S = {"generic": 57.0, "fixed_kinds": 10.0, "fixed_kinds_cold": 41.0}
+
+_BACKGROUND: dict = {}
+
+
+# --- what is compiled or cached -------------------------------------------------------------------
+
+def signature(dispatcher, args) -> tuple:
+    """The numba argument types of a call of ``dispatcher`` with ``args``."""
+    return tuple(dispatcher.typeof_pyval(a) for a in args)
+
+
+def is_ready(dispatcher, args) -> bool:
+    """Whether a call with ``args`` needs no compilation: compiled in this process, or in numba's
+    disk cache for these argument types (read from the cache's index, nothing is loaded)."""
+    if not hasattr(dispatcher, "overloads"):  # the JIT is disabled: nothing to compile
+        return True
+    try:
+        sig = signature(dispatcher, args)
+        if sig in dispatcher.overloads:
+            return True
+        cache = dispatcher._cache  # numba internals, guarded: unknown means "not cached"
+        key = cache._index_key(sig, dispatcher.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except Exception:  # noqa: BLE001
+        return False
+
+
+def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: bool | None = None):
+    """The kernel for a batch of kinds ``(tk, ek, lk)`` and ``work`` trajectory-steps, to be called
+    with ``args`` (the full argument tuple, outputs included); see the module's policy."""
+    from . import engine
+
+    fixed = engine.kernel_for(tk, ek, lk)
+    generic_ready = is_ready(engine.run_batch, args)
+    if fixed_kinds is None:
+        if is_ready(fixed, args):
+            return fixed
+        # nothing compiled yet: the fixed-kinds kernel is also the cheaper first compile
+        fixed_kinds = work >= COMPILE_NOW_WORK or not generic_ready
+        if not fixed_kinds:
+            compile_in_background(tk, ek, lk, args)
+    if fixed_kinds:
+        kernel, name = fixed, ("fixed_kinds" if generic_ready else "fixed_kinds_cold")
+    else:
+        kernel, name = engine.run_batch, "generic"
+    if not (generic_ready if kernel is engine.run_batch else is_ready(kernel, args)):
+        with announce(name, f"the batch engine's {_LABEL[name]}"):
+            kernel.compile(signature(kernel, args))
+    return kernel
+
+
+_LABEL = {"generic": "generic kernel", "fixed_kinds": "kernel for this scenario's component kinds",
+          "fixed_kinds_cold": "kernel for this scenario's component kinds"}
+
+
+# --- saying what is compiled ------------------------------------------------------------------------
+
+def _times_path() -> Path:
+    import numba
+
+    return Path(numba.config.CACHE_DIR).parent / "compile-times.json"
+
+
+def _recorded() -> dict:
+    try:
+        return json.loads(_times_path().read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def estimate_cpu_s(name: str) -> float:
+    """CPU seconds the cold compile ``name`` took last time on this machine (else the default)."""
+    value = _recorded().get(name)
+    return float(value) if isinstance(value, (int, float)) and value > 0 else DEFAULT_COMPILE_CPU_S[name]
+
+
+def _record(name: str, cpu_s: float) -> None:
+    try:
+        data = _recorded()
+        data[name] = round(cpu_s, 1)
+        path = _times_path()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+        tmp.replace(path)
+    except OSError:  # a read-only cache: estimates stay the defaults
+        pass
+
+
+@contextmanager
+def announce(name: str, what: str):
+    """One line before a compile (what, and about how long, once per process and kernel), a
+    progress bar while it runs when standard error is a terminal, and the time it took recorded
+    for the next estimate."""
+    est = estimate_cpu_s(name)
+    cores = max(1, min(os.cpu_count() or 1, 2))  # numba's compiler runs on one core; LLVM may use more
+    log.info("compiling %s for the first run on this machine (about %.0f s of CPU time; cached on disk "
+             "afterwards)", what, est)
+    stop = threading.Event()
+    bar_thread = None
+    if sys.stderr.isatty() and log.getEffectiveLevel() <= logging.INFO:
+        bar_thread = threading.Thread(target=_bar, args=(stop, est / cores * 1.0, what), daemon=True)
+        bar_thread.start()
+    c0 = time.process_time()
+    try:
+        yield
+    finally:
+        stop.set()
+        if bar_thread is not None:
+            bar_thread.join()
+    _record(name, time.process_time() - c0)
+
+
+def _bar(stop: threading.Event, expected_s: float, what: str) -> None:
+    from tqdm.auto import tqdm
+
+    t0 = time.perf_counter()
+    with tqdm(total=max(1, round(expected_s)), desc="compiling", unit="s", leave=False,
+              bar_format="{desc}: {bar} {n_fmt}/{total_fmt} s (estimate)") as bar:
+        while not stop.wait(0.5):
+            bar.n = min(bar.total, round(time.perf_counter() - t0))
+            bar.refresh()
+
+
+# --- compiling into the disk cache in the background ------------------------------------------------
+
+def _lock_path(tk: int, ek: int, lk: int) -> Path:
+    import numba
+
+    return Path(numba.config.CACHE_DIR) / f"compiling-{tk}-{ek}-{lk}.lock"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def background_enabled() -> bool:
+    return os.environ.get("LOITER_BACKGROUND_COMPILE", "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def compile_in_background(tk: int, ek: int, lk: int, args: tuple):
+    """Start a detached, low-priority process that compiles the fixed-kinds kernel for ``args``'
+    types into the disk cache (once per kinds: a lock file in the cache folder keeps a second
+    process from starting while one runs). Returns the process, or None when none was started."""
+    key = (int(tk), int(ek), int(lk))
+    if not background_enabled() or key in _BACKGROUND:
+        return None
+    from . import engine
+
+    try:
+        sig = signature(engine.kernel_for(*key), args)
+        lock = _lock_path(*key)
+        lock.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            pid = int(lock.read_text().split()[0])
+            if _alive(pid):
+                _BACKGROUND[key] = None
+                return None
+        except (OSError, ValueError, IndexError):
+            pass
+        payload = base64.b64encode(pickle.dumps(sig)).decode()
+        proc = subprocess.Popen([sys.executable, "-m", "loiter._kernels", str(lock), *map(str, key), payload],
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True, close_fds=True)
+        lock.write_text(f"{proc.pid}\n")
+    except Exception as exc:  # noqa: BLE001 -- an optimisation for the next run must not fail this one
+        log.debug("no background compile of the fixed-kinds kernel: %s", exc)
+        _BACKGROUND[key] = None
+        return None
+    _BACKGROUND[key] = proc
+    log.debug("compiling the fixed-kinds kernel %s in the background (pid %d) for the next run", key, proc.pid)
+    return proc
+
+
+def _main(argv: list[str]) -> int:
+    """``python -m loiter._kernels LOCK TK EK LK SIG``: compile into the disk cache, then remove LOCK."""
+    lock, tk, ek, lk, payload = argv
+    try:
+        os.nice(10)
+    except OSError:
+        pass
+    try:
+        from . import engine
+
+        sig = pickle.loads(base64.b64decode(payload))
+        c0 = time.process_time()
+        engine.kernel_for(int(tk), int(ek), int(lk)).compile(sig)
+        _record("fixed_kinds", time.process_time() - c0)
+    finally:
+        try:
+            if Path(lock).read_text().split()[0] == str(os.getpid()):
+                Path(lock).unlink()
+        except (OSError, IndexError):
+            pass
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main(sys.argv[1:]))

@@ -1,0 +1,185 @@
+"""The kernel policy (loiter._kernels): which kernel runs a batch, what is announced while one
+compiles, the disk cache read without loading, and the background compile for the next run.
+No timings here: the speed is measured by benchmarks/batch.py."""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from loiter import _kernels, engine
+from loiter.batch import Batch
+
+
+def _paper_batch(n=4):
+    from loiter import Scenario
+
+    sc = Scenario().replace(vehicle={"speed": 1.0, "turn_radius": 1.0},
+                            guidance={"law": "smooth", "eps": 0.5, "a": -1.0},
+                            **{"observer.alpha": 30.0, "run.dt": 0.01, "run.horizon": 2.0, "run.stride": 200})
+    rng = np.random.default_rng(3)
+    return Batch(sc, rng.uniform(-5, 5, n), rng.uniform(-5, 5, n))
+
+
+class _Fake:
+    """A stand-in dispatcher: records compile requests."""
+
+    def __init__(self):
+        self.compiled = []
+
+    def typeof_pyval(self, value):
+        return type(value).__name__
+
+    def compile(self, sig):
+        self.compiled.append(sig)
+
+
+@pytest.fixture
+def fakes(monkeypatch):
+    generic, fixed = _Fake(), _Fake()
+    ready: set = set()
+    started: list = []
+    monkeypatch.setattr(engine, "run_batch", generic)
+    monkeypatch.setattr(engine, "kernel_for", lambda tk, ek, lk: fixed)
+    monkeypatch.setattr(_kernels, "is_ready", lambda d, args: id(d) in ready)
+    monkeypatch.setattr(_kernels, "compile_in_background", lambda *a: started.append(a[:3]))
+    monkeypatch.setattr(_kernels, "_record", lambda name, cpu_s: None)
+    return generic, fixed, ready, started
+
+
+def test_a_cached_fixed_kinds_kernel_runs_at_every_size(fakes):
+    generic, fixed, ready, started = fakes
+    ready.update({id(generic), id(fixed)})
+    assert _kernels.choose(0, 1, 1, 1.0, (1.0,)) is fixed
+    assert _kernels.choose(0, 1, 1, 1e12, (1.0,)) is fixed
+    assert not fixed.compiled and not started
+
+
+def test_a_small_job_runs_the_generic_kernel_and_compiles_the_other_in_the_background(fakes):
+    generic, fixed, ready, started = fakes
+    ready.add(id(generic))
+    assert _kernels.choose(0, 1, 1, _kernels.COMPILE_NOW_WORK - 1, (1.0,)) is generic
+    assert started == [(0, 1, 1)] and not generic.compiled and not fixed.compiled
+
+
+def test_a_large_job_compiles_the_fixed_kinds_kernel_now_and_says_so(fakes, caplog):
+    generic, fixed, ready, started = fakes
+    with caplog.at_level(logging.INFO, logger="loiter"):
+        assert _kernels.choose(0, 1, 1, _kernels.COMPILE_NOW_WORK, (1.0, 2)) is fixed
+    assert fixed.compiled == [("float", "int")] and not generic.compiled and not started
+    lines = [r.getMessage() for r in caplog.records if "compiling" in r.getMessage()]
+    assert len(lines) == 1 and "component kinds" in lines[0] and "s of CPU time" in lines[0]
+
+
+def test_with_nothing_compiled_the_fixed_kinds_kernel_is_compiled_first(fakes):
+    generic, fixed, ready, started = fakes
+    assert _kernels.choose(0, 1, 1, 1.0, (1.0,)) is fixed
+    assert fixed.compiled and not generic.compiled and not started
+
+
+def test_an_explicit_choice_is_kept(fakes, caplog):
+    generic, fixed, ready, started = fakes
+    ready.update({id(generic), id(fixed)})
+    assert _kernels.choose(0, 1, 1, 1e12, (1.0,), fixed_kinds=False) is generic
+    assert _kernels.choose(0, 1, 1, 1.0, (1.0,), fixed_kinds=True) is fixed
+    ready.clear()
+    with caplog.at_level(logging.INFO, logger="loiter"):
+        assert _kernels.choose(0, 1, 1, 1.0, (1.0,), fixed_kinds=False) is generic
+    assert generic.compiled and not started  # a forced choice starts no background compile
+    assert any("generic kernel" in r.getMessage() for r in caplog.records)
+
+
+def test_the_compile_estimate_comes_from_the_last_compile_on_this_machine(tmp_path, monkeypatch):
+    monkeypatch.setattr(_kernels, "_times_path", lambda: tmp_path / "compile-times.json")
+    assert _kernels.estimate_cpu_s("generic") == _kernels.DEFAULT_COMPILE_CPU_S["generic"]
+    _kernels._record("generic", 12.34)
+    assert _kernels.estimate_cpu_s("generic") == pytest.approx(12.3)
+    (tmp_path / "compile-times.json").write_text("not json")
+    assert _kernels.estimate_cpu_s("generic") == _kernels.DEFAULT_COMPILE_CPU_S["generic"]
+
+
+def test_background_compile_can_be_turned_off(monkeypatch):
+    monkeypatch.setenv("LOITER_BACKGROUND_COMPILE", "0")
+    monkeypatch.setattr(_kernels, "_BACKGROUND", {})
+    assert _kernels.compile_in_background(0, 1, 1, (1.0,)) is None
+
+
+_PROBE = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, {where!r})
+    import numba, numpy as np
+    from loiter import _jit, _kernels
+    import probe_mod
+    x = np.arange(3.0)
+    before = _kernels.is_ready(probe_mod.f, (x,))
+    probe_mod.f(x)
+    after = _kernels.is_ready(probe_mod.f, (x,))
+    other = _kernels.is_ready(probe_mod.f, (np.arange(3),))  # another signature: not cached
+    s = probe_mod.f.stats
+    print(before, after, other, sum(s.cache_hits.values()), sum(s.cache_misses.values()))
+""")
+
+
+def test_is_ready_reads_the_disk_cache_without_loading(tmp_path):
+    (tmp_path / "probe_mod.py").write_text("import numba\n\n@numba.njit(cache=True)\ndef f(x):\n    return x.sum()\n")
+    env = {**os.environ, "LOITER_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def probe():
+        out = subprocess.run([sys.executable, "-c", _PROBE.format(where=str(tmp_path))], env=env, text=True,
+                             capture_output=True, timeout=300, check=True).stdout.split()
+        return out[:3], [int(v) for v in out[3:]]
+
+    assert probe() == (["False", "True", "False"], [0, 1])  # compiled in the first process
+    assert probe() == (["True", "True", "False"], [1, 0])  # on disk in the second: loaded, not compiled
+
+
+_WORKER = textwrap.dedent("""
+    import json, sys
+    sys.path.insert(0, {tests!r})
+    from test_kernel_policy import _paper_batch
+    from loiter import engine
+    b = _paper_batch(8)
+    b.run(fixed_kinds=True)
+    k = engine.kernel_for(b.pre.tk, b.pre.ek, b.pre.lk)
+    print(json.dumps([sum(k.stats.cache_hits.values()), sum(k.stats.cache_misses.values())]))
+""")
+
+
+def test_a_second_process_loads_the_fixed_kinds_kernel_instead_of_compiling_it():
+    """What a sweep worker does on its first chunk: the kernel comes from the disk cache."""
+    b = _paper_batch()
+    b.run(fixed_kinds=True)  # compiled (or loaded) here, so it is on disk
+    code = _WORKER.format(tests=os.path.dirname(__file__))
+    out = subprocess.run([sys.executable, "-c", code], text=True, capture_output=True, timeout=600, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[1, 0]"
+
+
+def test_the_background_compile_puts_the_kernel_in_the_disk_cache(monkeypatch):
+    b = _paper_batch()
+    b.run(fixed_kinds=False)
+    pre, n = b.pre, b.n
+    y0 = b.initial_states(np.arange(n))
+    args = (y0, b.run_ids, np.uint64(pre.seed), b.rows["veh"], pre.tk, b.rows["tp"], b.rows["wind"], b.rows["sp"],
+            pre.ek, b.rows["ep"], pre.lk, b.rows["lp"], pre.sigma, pre.dt, pre.n_steps, pre.tick, pre.n_steps + 1,
+            pre.tol, pre.hold, pre.window_start, 20.0, True, np.full((n, 1, engine.N_REC), np.nan),
+            np.full((n, engine.N_MET), np.nan), np.zeros(n, np.int8))
+    monkeypatch.setenv("LOITER_BACKGROUND_COMPILE", "1")
+    monkeypatch.setattr(_kernels, "_BACKGROUND", {})
+    proc = _kernels.compile_in_background(pre.tk, pre.ek, pre.lk, args)
+    if proc is None:  # another process is compiling these kinds right now: its lock is there
+        assert _kernels._lock_path(pre.tk, pre.ek, pre.lk).exists()
+        return
+    assert proc.wait(timeout=900) == 0
+    assert not _kernels._lock_path(pre.tk, pre.ek, pre.lk).exists()
+    assert _kernels.is_ready(engine.kernel_for(pre.tk, pre.ek, pre.lk), args)
+    # and the policy now picks it for a small job, with the same numbers as the generic kernel
+    assert _kernels.choose(pre.tk, pre.ek, pre.lk, 1.0, args) is engine.kernel_for(pre.tk, pre.ek, pre.lk)
+    generic, fixed = b.run(fixed_kinds=False), b.run()
+    assert np.array_equal(generic[0], fixed[0], equal_nan=True) and np.array_equal(generic[1], fixed[1])
