@@ -691,7 +691,7 @@ def _compile_fixed(TK, EK, LK, namespace: dict | None = None):
         for g in prange(-(-n // size)):
             r0 = g * size
             r1 = min(n, r0 + size)
-            run_group(workspace(r0, r1, sp), r0, r1, y0, run_ids, seed, veh, TK, tp, wind, sp, EK, ep, LK, lp,
+            run_group(workspace(r0, r1, sp), r0, r1, y0, run_ids, seed, veh, np.int64(TK), tp, wind, sp, np.int64(EK), ep, np.int64(LK), lp,
                       sigma, dt, n_steps, tick, stride, tol, hold, window_start, div_radius, early_stop, rec, met,
                       status)
 
