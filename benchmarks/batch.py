@@ -4,9 +4,10 @@ Problem: normalised r = 1, the paper's observer at α = 30, the law of [3] with 
 RK4 with dt = 0.01 for 5000 steps; reduced starts uniform in [-10, 10]², the estimate starting at
 (ρ0², 0, 0). Measured side by side in one run, the tools taking turns at every N:
 
-* ``loiter`` — ``Batch.run`` on all cores, with the kernel it picks: from
-  ``engine.FIXED_KINDS_MIN_WORK`` trajectory-steps the kernel compiled for the run's component
-  kinds (vectorised across runs), below it the one generic kernel;
+* ``loiter`` — ``Batch.run`` on all cores, with the kernel loiter's policy picks
+  (``loiter._kernels``; the benchmark compiles or loads both kernels first, so this is the steady
+  state: the kernel compiled for the run's component kinds, vectorised across runs, at every N);
+  the ``kernel`` column says which one ran;
 * ``generic`` — the generic kernel at every N, for comparison;
 * ``C`` — the same loop in C (``benchmarks/c/paper_loop.c``: the engine's arithmetic operation for
   operation, its exponential, lanes that gcc vectorises, OpenMP over 2 threads), built with the
@@ -34,7 +35,7 @@ initial states, the generic kernel, the fixed-kinds kernel (already compiled) an
 ``--compile-times``: the cold compile of the generic and the fixed-kinds kernels, in a fresh
 process with an empty cache (wall and CPU seconds).
 
-``--json`` prints ``{"steps_per_s": {method: {N: value}}, "ratio_engine_over": {...},
+``--json`` prints ``{"steps_per_s": {method: {N: value}}, "kernel": {N: name}, "ratio_engine_over": {...},
 "ratio_engine_over_c": {N: value}, "info": {...}}`` (plus ``"sweep"`` / ``"compile_times"``).
 
 Run: ``python benchmarks/batch.py`` (a few minutes), ``--quick`` (N up to 1e4), ``--sizes 1,1e3``.
@@ -84,18 +85,17 @@ def _repeats(n: int) -> int:
     return 3 if n <= 10_000 else 1
 
 
-def bench_engine(b: Batch, fixed_kinds: bool | None = None) -> float:
-    """Trajectory-steps per second of ``Batch.run`` (``fixed_kinds=None``: the kernel loiter picks
-    for this job size; ``False``: the one generic kernel)."""
+def bench_engine(b: Batch, fixed_kinds: bool | None = None) -> tuple[float, str]:
+    """Trajectory-steps per second of ``Batch.run`` and the kernel it ran (``fixed_kinds=None``: the
+    kernel loiter's policy picks for this job, ``loiter._kernels``; ``False``: the generic kernel)."""
     n = b.n
-    fixed = n * STEPS >= engine.FIXED_KINDS_MIN_WORK if fixed_kinds is None else fixed_kinds
-    b.run(np.arange(min(n, 2)), early_stop=False, fixed_kinds=fixed)  # compile / load the cache
+    b.run(np.arange(min(n, 2)), early_stop=False, fixed_kinds=fixed_kinds)  # compile / load the cache
     best = math.inf
     for _ in range(_repeats(n)):
         t = time.perf_counter()
-        b.run(early_stop=False, fixed_kinds=fixed)
+        b.run(early_stop=False, fixed_kinds=fixed_kinds)
         best = min(best, time.perf_counter() - t)
-    return n * STEPS / best
+    return n * STEPS / best, b.last_kernel
 
 
 def bench_c(lib: c_reference.PaperLoop, b: Batch) -> float:
@@ -169,13 +169,13 @@ def _load_c():
 
 def run_table(sizes: list[int]) -> tuple[dict, dict]:
     lib, c_info = _load_c()
-    res: dict = {"engine": {}, "engine_generic": {}, "solve_ivp": {}, "python-control": {}}
+    res: dict = {"engine": {}, "engine_generic": {}, "solve_ivp": {}, "python-control": {}, "kernel": {}}
     if lib is not None:
         res["c_reference"] = {}
     for n in sizes:  # the tools take turns at every N, so that a change in load hits them all
         b = Batch(scenario(), *starts(n))
-        res["engine"][n] = bench_engine(b)
-        res["engine_generic"][n] = bench_engine(b, fixed_kinds=False)
+        res["engine"][n], res["kernel"][n] = bench_engine(b)
+        res["engine_generic"][n] = bench_engine(b, fixed_kinds=False)[0]
         if lib is not None:
             res["c_reference"][n] = bench_c(lib, b)
         res["solve_ivp"][n] = bench_solve_ivp()
@@ -376,20 +376,20 @@ def print_header(info: dict) -> None:
 def print_table(sizes, res, info) -> None:
     c = info["c_reference"]
     print(f"paper's closed loop, RK4 dt={DT}, {STEPS} steps; trajectory-steps per second")
-    print(f"(loiter: the kernel compiled for the run's kinds from {engine.FIXED_KINDS_MIN_WORK:.0e} "
-          "trajectory-steps, the generic one below; 'generic': always the generic one)")
+    print("(loiter: the kernel loiter's policy picks, named in the 'kernel' column; 'generic': always the "
+          "generic one)")
     if c["built"]:
         print(f"C reference: {c['compiler']} {c['flags']}, {c['lanes']} lanes, {c['threads']} OpenMP threads")
     else:
         print(f"C reference: skipped ({c['skipped']})")
-    head = f"{'N':>8}  {'loiter':>10}  {'generic':>10}  "
+    head = f"{'N':>8}  {'kernel':>11}  {'loiter':>10}  {'generic':>10}  "
     head += f"{'C':>10}  " if c["built"] else ""
     head += f"{'solve_ivp':>10}  {'python-control':>14}  "
     head += f"{'x C':>6}  " if c["built"] else ""
     print(head + f"{'x solve_ivp':>11}  {'x control':>9}")
     for n in sizes:
         e = res["engine"][n]
-        line = f"{n:8d}  {e:10.3e}  {res['engine_generic'][n]:10.3e}  "
+        line = f"{n:8d}  {res['kernel'][n].replace('_', '-'):>11}  {e:10.3e}  {res['engine_generic'][n]:10.3e}  "
         line += f"{res['c_reference'][n]:10.3e}  " if c["built"] else ""
         line += f"{res['solve_ivp'][n]:10.3e}  {res['python-control'][n]:14.3e}  "
         line += f"{e / res['c_reference'][n]:6.3g}  " if c["built"] else ""
@@ -455,9 +455,10 @@ def main() -> None:
     elif args.breakdown:
         out["breakdown_s"] = {str(n): r for n, r in run_breakdown(sizes).items()}
     else:
+        info["vector_width"] = kernel_widths()  # both kernels compiled or loaded before anything is timed
         res, info["c_reference"] = run_table(sizes)
-        info["vector_width"] = kernel_widths()
-        out["steps_per_s"] = {m: {str(n): v for n, v in d.items()} for m, d in res.items()}
+        out["kernel"] = {str(n): k for n, k in res["kernel"].items()}
+        out["steps_per_s"] = {m: {str(n): v for n, v in d.items()} for m, d in res.items() if m != "kernel"}
         out["ratio_engine_over"] = {m: {str(n): res["engine"][n] / v for n, v in res[m].items()}
                                     for m in ("engine_generic", "solve_ivp", "python-control")}
         if "c_reference" in res:

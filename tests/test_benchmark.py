@@ -39,6 +39,8 @@ def test_json_keeps_its_contract_and_adds_the_c_reference_cpu_and_vector_width(t
         assert set(res["steps_per_s"][method]) == {"1", "20"}
         assert all(v > 0 for v in res["steps_per_s"][method].values())
     assert set(res["ratio_engine_over"]) == {"engine_generic", "solve_ivp", "python-control"}
+    # both kernels are ready before the table, so the policy runs the fixed-kinds kernel at every N
+    assert res["kernel"] == {"1": "fixed_kinds", "20": "fixed_kinds"}
     if c_built:
         assert set(res["ratio_engine_over_c"]) == {"1", "20"}
         for n, r in res["ratio_engine_over_c"].items():

@@ -65,6 +65,8 @@ class Batch:
         if not (np.all(np.isfinite(self.xt0)) and np.all(np.isfinite(self.yt0))):
             raise ConfigError("starts: xt0 and yt0 must be finite")
         self.n = self.xt0.size
+        #: the kernel the last :meth:`run` used: ``"generic"`` or ``"fixed_kinds"`` (None before)
+        self.last_kernel: str | None = None
         self.run_ids = np.arange(self.n, dtype=np.int64) if run_ids is None else np.asarray(run_ids, np.int64)
         if self.run_ids.shape != (self.n,):
             raise ConfigError("run_ids: one id per start")
@@ -151,6 +153,7 @@ class Batch:
                     p.window_start, float(self.scenario.run.divergence_radius), early_stop, rec, m, st)
             if kernel is None:  # the policy: loiter._kernels
                 kernel = _kernels.choose(pre.tk, pre.ek, pre.lk, n * pre.n_steps, args, fixed_kinds)
+                self.last_kernel = "generic" if kernel is engine.run_batch else "fixed_kinds"
             kernel(*args)
             met[sub], status[sub] = m, st
 

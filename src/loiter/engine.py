@@ -31,7 +31,6 @@ from numba.core import types as nbtypes
 from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic, overload
 from numba.np.arrayobj import make_array, populate_array
-from scipy.integrate import solve_ivp
 
 from . import observers, sensor, targets, vehicle
 from . import wind as wind_model
@@ -748,6 +747,8 @@ def run_reference(y0, run_id, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, dt, n
     The discrete processes use the same compiled functions as :func:`run_batch`; between ticks the
     measurement and gust are held, so the adaptive integrator sees a smooth right-hand side.
     """
+    from scipy.integrate import solve_ivp  # here: importing it costs 0.3 s, and only this path needs it
+
     deriv = derivative if derivative_fn is None else derivative_fn
     ne = observers.n_states(ek)
     ns = IE + ne

@@ -71,7 +71,6 @@ from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
-from scipy.linalg import expm
 
 from .._config import Area, Frozen, Time
 from .._jit import jit
@@ -179,6 +178,8 @@ def _riccati_eigs(r: float, q: float, p11: float, p0: float, u: float, t_end: fl
     times = np.concatenate([[0.0], np.geomspace(t0, t_end, n)])
     P = np.diag([p11, p0, p0])
     out = []
+    from scipy.linalg import expm  # here: scipy.linalg costs 0.2 s to import, most runs never need it
+
     for dt in np.diff(times):
         E = expm(H * dt)
         X = E[:3, :3] + E[:3, 3:] @ P
