@@ -262,6 +262,41 @@ def _bitwise_same(a, b) -> bool:
     return all(a[v].dtype == b[v].dtype and a[v].values.tobytes() == b[v].values.tobytes() for v in a.variables)
 
 
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process and of its children that have ended."""
+    import resource
+
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
+#: runs of the sweep timed in this process, engine and C loop alone (a 1-in-k sample of the grid)
+LOOP_SAMPLE = 16384
+
+
+def _sweep_loop_alone(spec) -> dict:
+    """The sweep's loop without the sweep: ``Batch.run`` and the C reference on an evenly spaced
+    sample of its runs (early stop as in the sweep), scaled to all runs — what the cores give."""
+    ids = np.arange(0, spec.n_runs, max(1, spec.n_runs // LOOP_SAMPLE))
+    _, xt0, yt0 = spec.runs(ids)
+    b = Batch(spec.scenario, xt0, yt0, run_ids=ids)  # one alpha: the scenario's, one parameter row
+    b.run(np.arange(2), fixed_kinds=True)  # load the kernel
+    t = time.perf_counter()
+    met, _ = b.run(fixed_kinds=True)
+    engine_s = time.perf_counter() - t
+    steps = float(np.sum(np.round(met[:, engine.MET_FIELDS.index("t_end")] / DT)))
+    out = {"sample_runs": int(ids.size), "sample_integrated_steps": steps,
+           "engine_s_all_runs": engine_s * spec.n_runs / ids.size, "engine_steps_per_s": steps / engine_s}
+    lib, _ = _load_c()
+    if lib is not None:
+        y0, kw = b.initial_states(np.arange(b.n)), c_reference.batch_args(b, early_stop=True)
+        t = time.perf_counter()
+        lib.run(y0, **kw, threads=C_THREADS)
+        c_s = time.perf_counter() - t
+        out.update({"c_s_all_runs": c_s * spec.n_runs / ids.size, "c_steps_per_s": steps / c_s})
+    return out
+
+
 def run_sweep_bench(size: int, chunk: int, out: str | None) -> dict:
     """The basin sweep on two local processes, then on a Dask LocalCluster of two workers, into
     ``out`` (default: a temporary folder, removed afterwards)."""
@@ -290,6 +325,7 @@ def run_sweep_bench(size: int, chunk: int, out: str | None) -> dict:
         if folder.exists():
             raise SystemExit(f"error: --sweep-out: {folder} exists; give an empty folder")
         start = 0.0
+        cpu0 = _cpu_s()
         if name == "processes":
             t = time.perf_counter()
             ds = run_sweep(spec, folder, workers=2, progress=False)
@@ -304,12 +340,14 @@ def run_sweep_bench(size: int, chunk: int, out: str | None) -> dict:
                 wall = time.perf_counter() - t
         steps = float(np.sum(np.round(ds["t_end"].values / DT)))
         results[name] = ds
-        res[name] = {"wall_s": wall, "nominal_steps_per_s": spec.n_runs * STEPS / wall,
+        res[name] = {"wall_s": wall, "cpu_s": _cpu_s() - cpu0, "nominal_steps_per_s": spec.n_runs * STEPS / wall,
                      "integrated_steps": steps, "integrated_steps_per_s": steps / wall}
         if name == "dask":
             res[name]["cluster_start_s"] = start
     res["basin_fraction"] = float(results["processes"]["basin_fraction"].values[0])
     res["bitwise_identical"] = _bitwise_same(results["processes"], results["dask"])
+    # last: running the engine here starts OpenMP threads, after which this process must not fork
+    res["loop_alone"] = _sweep_loop_alone(spec)
     res["out"] = str(work)
     return res
 
@@ -402,11 +440,18 @@ def print_sweep(s: dict) -> None:
           f"x up to {s['steps_per_run']} steps, early stop as loiter basin, {s['chunks']} chunks of {s['chunk_size']}")
     for name, label in (("processes", "2 local processes"), ("dask", "Dask LocalCluster, 2 workers")):
         r = s[name]
-        print(f"  {label:30s} {r['wall_s']:8.1f} s  {r['nominal_steps_per_s']:.3e} trajectory-steps/s nominal "
+        print(f"  {label:30s} {r['wall_s']:8.1f} s ({r['cpu_s']:.0f} s CPU)  {r['nominal_steps_per_s']:.3e} "
+              "trajectory-steps/s nominal "
               f"({r['integrated_steps']:.3e} integrated: {r['integrated_steps_per_s']:.3e}/s)"
               + (f"; cluster start {r['cluster_start_s']:.1f} s, not counted" if "cluster_start_s" in r else ""))
     print(f"  (each process loads the {s['kernel'].replace('_', '-')} kernel from the disk cache on its first chunk; "
           f"every process runs numba's {_cpu.numba_target()['threads']} threads)")
+    la = s["loop_alone"]
+    line = (f"  the loop alone on a 1-in-{s['runs'] // la['sample_runs']} sample, scaled to all runs: loiter "
+            f"{la['engine_s_all_runs']:.1f} s ({la['engine_steps_per_s']:.3e} integrated steps/s)")
+    if "c_s_all_runs" in la:
+        line += f", C reference {la['c_s_all_runs']:.1f} s ({la['c_steps_per_s']:.3e}/s)"
+    print(line + " — the sweep's floor on this machine")
     print(f"  basin fraction {s['basin_fraction']:.4f} (converged: within {100 * s['tolerance']:g} % of R for a "
           f"revolution before {DT * s['steps_per_run']:g} R/v); results bitwise identical: "
           f"{'yes' if s['bitwise_identical'] else 'NO'}")

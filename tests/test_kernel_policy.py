@@ -183,3 +183,11 @@ def test_the_background_compile_puts_the_kernel_in_the_disk_cache(monkeypatch):
     assert _kernels.choose(pre.tk, pre.ek, pre.lk, 1.0, args) is engine.kernel_for(pre.tk, pre.ek, pre.lk)
     generic, fixed = b.run(fixed_kinds=False), b.run()
     assert np.array_equal(generic[0], fixed[0], equal_nan=True) and np.array_equal(generic[1], fixed[1])
+
+
+@pytest.mark.parametrize("n, size, groups", [(1, 1, 1), (16, 16, 1), (17, 16, 2), (100, 16, 7), (1000, 32, 32),
+                                             (100_000, 1024, 98)])
+def test_how_a_batch_is_split_across_the_threads(n, size, groups):
+    """The split docs/batch-engine.md states: groups of at least one full set of lanes, so both
+    threads work from N = 17 on."""
+    assert engine.group_size(n) == size and -(-n // size) == groups

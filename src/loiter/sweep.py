@@ -28,6 +28,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
@@ -114,6 +115,14 @@ def store_chunk(ds: xr.Dataset, out_dir, index: int) -> Path:
     atomic_write(path, write)
     atomic_write(rec, f"{digest[0]}  {path.name}\n")
     return path
+
+
+def _worker_threads(threads: int) -> None:
+    """A pool process runs the engine on ``threads`` threads (a run's numbers do not depend on them):
+    N processes of all-core engines would put N times the cores' threads on the cores."""
+    import numba
+
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
 
 
 def _compute(spec, index: int) -> xr.Dataset:
@@ -234,7 +243,9 @@ def run_sweep(spec, out_dir, *, scheduler: str | None = None, workers: int = 1,
             if client is not None:
                 _run_dask(client, spec, missing, out_dir, bar)
             elif workers > 1:
-                with ProcessPoolExecutor(max_workers=workers) as pool:
+                threads = max(1, (os.cpu_count() or 1) // workers)  # the pool's processes share the cores
+                with ProcessPoolExecutor(max_workers=workers, initializer=_worker_threads,
+                                         initargs=(threads,)) as pool:
                     futs = [pool.submit(_compute_and_write, spec, i, str(out_dir)) for i in missing]
                     for fut in as_completed(futs):
                         fut.result()
