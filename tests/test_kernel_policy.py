@@ -50,6 +50,7 @@ def fakes(monkeypatch):
     monkeypatch.setattr(_kernels, "is_ready", lambda d, args: id(d) in ready)
     monkeypatch.setattr(_kernels, "compile_in_background", lambda *a: started.append(a[:3]))
     monkeypatch.setattr(_kernels, "_record", lambda name, cpu_s: None)
+    monkeypatch.setattr(_kernels, "lane_loop_cached", lambda: "lane loop" in ready)
     return generic, fixed, ready, started
 
 
@@ -81,6 +82,18 @@ def test_with_nothing_compiled_the_fixed_kinds_kernel_is_compiled_first(fakes):
     generic, fixed, ready, started = fakes
     assert _kernels.choose(0, 1, 1, 1.0, (1.0,)) is fixed
     assert fixed.compiled and not generic.compiled and not started
+
+
+def test_with_the_lane_loop_cached_a_small_job_compiles_the_generic_kernel(fakes, caplog):
+    """The generic kernel then costs a quarter of its cold compile and serves every kind."""
+    generic, fixed, ready, started = fakes
+    ready.add("lane loop")
+    with caplog.at_level(logging.INFO, logger="loiter"):
+        assert _kernels.choose(0, 1, 1, 1.0, (1.0,)) is generic
+    assert generic.compiled and not fixed.compiled and started == [(0, 1, 1)]
+    assert any("generic kernel" in r.getMessage() for r in caplog.records)
+    generic.compiled.clear()
+    assert _kernels.choose(0, 1, 1, _kernels.COMPILE_NOW_WORK, (1.0,)) is fixed and fixed.compiled
 
 
 def test_an_explicit_choice_is_kept(fakes, caplog):

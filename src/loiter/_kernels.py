@@ -13,12 +13,14 @@ cached kernel loads in a fraction of a second. The policy (:func:`choose`), in o
    kernel would take longer than compiling the fixed-kinds one): compile the fixed-kinds kernel
    now (one line says so) and run it;
 4. nothing is compiled yet (a fresh install, or an edited component): compile the fixed-kinds
-   kernel now — from nothing it is the cheaper of the two (about 41 s of CPU against 57 s for the
-   generic kernel on a 2-core AMD EPYC) and it runs faster;
-5. otherwise (a small job, the generic kernel cached, the fixed-kinds one not): the generic kernel
-   runs now, and a background process compiles the fixed-kinds kernel into the disk cache for the
-   next run (:func:`compile_in_background`, at low priority, once per kinds;
-   ``LOITER_BACKGROUND_COMPILE=0`` turns it off).
+   kernel now — from nothing it is the cheaper of the two (about 41 s of CPU against 55 s for the
+   generic kernel on a 2-core AMD EPYC), it runs faster, and it leaves the lane loop both kernels
+   share (:func:`loiter.engine.run_group`) in the cache;
+5. otherwise (a small job, the fixed-kinds kernel for these kinds not cached): the generic kernel
+   runs now — compiled first if need be, about 14 s once the lane loop is cached, and then it
+   serves every combination of kinds — and a background process compiles the fixed-kinds kernel
+   into the disk cache for the next run (:func:`compile_in_background`, at low priority, once per
+   kinds; ``LOITER_BACKGROUND_COMPILE=0`` turns it off).
 
 A compile longer than a moment says so in one line on the ``loiter`` logger (what it compiles,
 roughly how long it takes here — from the last compile on this machine, else a default), with a
@@ -47,9 +49,9 @@ log = logging.getLogger("loiter")
 COMPILE_NOW_WORK = 5e7
 
 #: CPU seconds a compile takes when this machine has no record of it yet (2-core AMD EPYC,
-#: docs/batch-engine.md "Where the time goes"): the generic kernel from nothing, the fixed-kinds
-#: kernel once the generic one is cached (its lane loop is then loaded) and from nothing
-DEFAULT_COMPILE_CPU_S = {"generic": 57.0, "fixed_kinds": 10.0, "fixed_kinds_cold": 41.0}
+#: docs/batch-engine.md "Where the time goes"): each kernel with the lane loop already in the disk
+#: cache, and from nothing (``_cold``)
+DEFAULT_COMPILE_CPU_S = {"generic": 14.0, "generic_cold": 55.0, "fixed_kinds": 10.0, "fixed_kinds_cold": 41.0}
 
 _BACKGROUND: dict = {}
 
@@ -77,6 +79,17 @@ def is_ready(dispatcher, args) -> bool:
         return False
 
 
+def lane_loop_cached() -> bool:
+    """Whether the lane loop both kernels are built on (:func:`loiter.engine.run_group`) is in the
+    disk cache: then the generic kernel compiles in about a quarter of its cold time."""
+    from . import engine
+
+    try:
+        return bool(engine.run_group._cache._cache_file._load_index())  # numba internals, guarded
+    except Exception:  # noqa: BLE001
+        return False
+
+
 def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: bool | None = None):
     """The kernel for a batch of kinds ``(tk, ek, lk)`` and ``work`` trajectory-steps, to be called
     with ``args`` (the full argument tuple, outputs included); see the module's policy."""
@@ -84,24 +97,27 @@ def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: boo
 
     fixed = engine.kernel_for(tk, ek, lk)
     generic_ready = is_ready(engine.run_batch, args)
+    warm = generic_ready or lane_loop_cached()
     if fixed_kinds is None:
         if is_ready(fixed, args):
             return fixed
-        # nothing compiled yet: the fixed-kinds kernel is also the cheaper first compile
-        fixed_kinds = work >= COMPILE_NOW_WORK or not generic_ready
+        # from nothing, the fixed-kinds kernel is the cheaper first compile (and leaves the lane
+        # loop cached); once the lane loop is cached, the generic kernel serves every kind cheaply
+        fixed_kinds = work >= COMPILE_NOW_WORK or not warm
         if not fixed_kinds:
             compile_in_background(tk, ek, lk, args)
     if fixed_kinds:
-        kernel, name = fixed, ("fixed_kinds" if generic_ready else "fixed_kinds_cold")
+        kernel, name = fixed, ("fixed_kinds" if warm else "fixed_kinds_cold")
     else:
-        kernel, name = engine.run_batch, "generic"
+        kernel, name = engine.run_batch, ("generic" if warm else "generic_cold")
     if not (generic_ready if kernel is engine.run_batch else is_ready(kernel, args)):
         with announce(name, f"the batch engine's {_LABEL[name]}"):
             kernel.compile(signature(kernel, args))
     return kernel
 
 
-_LABEL = {"generic": "generic kernel", "fixed_kinds": "kernel for this scenario's component kinds",
+_LABEL = {"generic": "generic kernel", "generic_cold": "generic kernel",
+          "fixed_kinds": "kernel for this scenario's component kinds",
           "fixed_kinds_cold": "kernel for this scenario's component kinds"}
 
 
