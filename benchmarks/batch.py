@@ -277,7 +277,8 @@ LOOP_SAMPLE = 16384
 def _sweep_loop_alone(spec) -> dict:
     """The sweep's loop without the sweep: ``Batch.run`` and the C reference on an evenly spaced
     sample of its runs (early stop as in the sweep), scaled to all runs — what the cores give."""
-    ids = np.arange(0, spec.n_runs, max(1, spec.n_runs // LOOP_SAMPLE))
+    stride = max(1, spec.n_runs // LOOP_SAMPLE)
+    ids = np.arange(0, spec.n_runs, stride)
     _, xt0, yt0 = spec.runs(ids)
     b = Batch(spec.scenario, xt0, yt0, run_ids=ids)  # one alpha: the scenario's, one parameter row
     b.run(np.arange(2), fixed_kinds=True)  # load the kernel
@@ -285,7 +286,7 @@ def _sweep_loop_alone(spec) -> dict:
     met, _ = b.run(fixed_kinds=True)
     engine_s = time.perf_counter() - t
     steps = float(np.sum(np.round(met[:, engine.MET_FIELDS.index("t_end")] / DT)))
-    out = {"sample_runs": int(ids.size), "sample_integrated_steps": steps,
+    out = {"sample_runs": int(ids.size), "sample_stride": stride, "sample_integrated_steps": steps,
            "engine_s_all_runs": engine_s * spec.n_runs / ids.size, "engine_steps_per_s": steps / engine_s}
     lib, _ = _load_c()
     if lib is not None:
@@ -444,10 +445,12 @@ def print_sweep(s: dict) -> None:
               "trajectory-steps/s nominal "
               f"({r['integrated_steps']:.3e} integrated: {r['integrated_steps_per_s']:.3e}/s)"
               + (f"; cluster start {r['cluster_start_s']:.1f} s, not counted" if "cluster_start_s" in r else ""))
+    threads = _cpu.numba_target()["threads"]
     print(f"  (each process loads the {s['kernel'].replace('_', '-')} kernel from the disk cache on its first chunk; "
-          f"every process runs numba's {_cpu.numba_target()['threads']} threads)")
+          f"the local pool's processes run the engine on {max(1, (os.cpu_count() or 1) // 2)} thread(s) each, "
+          f"the Dask workers on numba's {threads}; CPU: this process and its ended children)")
     la = s["loop_alone"]
-    line = (f"  the loop alone on a 1-in-{s['runs'] // la['sample_runs']} sample, scaled to all runs: loiter "
+    line = (f"  the loop alone on every {la['sample_stride']}th run ({la['sample_runs']}), scaled to all runs: loiter "
             f"{la['engine_s_all_runs']:.1f} s ({la['engine_steps_per_s']:.3e} integrated steps/s)")
     if "c_s_all_runs" in la:
         line += f", C reference {la['c_s_all_runs']:.1f} s ({la['c_steps_per_s']:.3e}/s)"
