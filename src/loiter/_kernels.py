@@ -160,14 +160,13 @@ def announce(name: str, what: str):
     """One line before a compile (what, and about how long, once per process and kernel), a
     progress bar while it runs when standard error is a terminal, and the time it took recorded
     for the next estimate."""
-    est = estimate_cpu_s(name)
-    cores = max(1, min(os.cpu_count() or 1, 2))  # numba's compiler runs on one core; LLVM may use more
+    est = estimate_cpu_s(name)  # numba compiles on one thread: on an idle core, about as many seconds
     log.info("compiling %s for the first run on this machine (about %.0f s of CPU time; cached on disk "
              "afterwards)", what, est)
     stop = threading.Event()
     bar_thread = None
     if sys.stderr.isatty() and log.getEffectiveLevel() <= logging.INFO:
-        bar_thread = threading.Thread(target=_bar, args=(stop, est / cores * 1.0, what), daemon=True)
+        bar_thread = threading.Thread(target=_bar, args=(stop, est), daemon=True)
         bar_thread.start()
     c0 = time.process_time()
     try:
@@ -179,7 +178,8 @@ def announce(name: str, what: str):
     _record(name, time.process_time() - c0)
 
 
-def _bar(stop: threading.Event, expected_s: float, what: str) -> None:
+def _bar(stop: threading.Event, expected_s: float) -> None:
+    """Seconds elapsed against the estimate, every half second, until ``stop``."""
     from tqdm.auto import tqdm
 
     t0 = time.perf_counter()
