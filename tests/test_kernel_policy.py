@@ -204,3 +204,29 @@ def test_how_a_batch_is_split_across_the_threads(n, size, groups):
     """The split docs/batch-engine.md states: groups of at least one full set of lanes, so both
     threads work from N = 17 on."""
     assert engine.group_size(n) == size and -(-n // size) == groups
+
+
+_NOTICE = textwrap.dedent("""
+    import logging, sys
+    sys.path.insert(0, {where!r})
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    from loiter import _jit, _kernels  # loiter._jit installs the notice, as every compiled module imports it
+    _kernels.NOTICE_AFTER = {after!r}
+    import numba, loiter_probe_notice as m
+    print(m.g(3.0), m.g(4.0))  # compiled once
+""")
+
+
+@pytest.mark.parametrize("after, said", [(0.05, 1), (600.0, 0)])  # a first compile takes > 0.3 s
+def test_a_long_compile_of_any_of_loiters_functions_says_so_once(tmp_path, after, said):
+    (tmp_path / "loiter_probe_notice.py").write_text(
+        "import numba\n\n@numba.njit(cache=True)\ndef g(x):\n    return x * x + 1.0\n")
+    env = {**os.environ, "LOITER_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("NUMBA_CACHE_DIR", None)
+    out = subprocess.run([sys.executable, "-c", _NOTICE.format(where=str(tmp_path), after=after)], env=env,
+                         text=True, capture_output=True, timeout=300, check=True)
+    lines = [ln for ln in out.stderr.splitlines() if ln.startswith("compiling")]
+    assert out.stdout.split() == ["10.0", "17.0"]
+    assert len(lines) == said
+    if said:
+        assert "loiter_probe_notice.g" in lines[0] and "cached on disk afterwards" in lines[0]

@@ -57,6 +57,10 @@ def _prefer_512_bit_vectors() -> None:
 
 _prefer_512_bit_vectors()
 
+from ._kernels import install_compile_notice  # noqa: E402 -- after numba's configuration above
+
+install_compile_notice()  # a long first compile says so in one line
+
 
 def jit(func=None, *, hot: bool = True, **kwargs):
     """``numba.njit`` with loiter's defaults: cached, no fast-math (NaN checks must survive).

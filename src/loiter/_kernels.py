@@ -41,6 +41,8 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from numba.core.event import Listener
+
 log = logging.getLogger("loiter")
 
 #: trajectory-steps from which a job compiles the fixed-kinds kernel at once rather than run the
@@ -155,6 +157,53 @@ def _record(name: str, cpu_s: float) -> None:
         pass
 
 
+#: seconds after which a compile that :func:`announce` does not cover (other compiled functions:
+#: the reduced-frame models, the analyses' helpers) is said to be running
+NOTICE_AFTER = 2.0
+_ANNOUNCING = [0]
+
+
+class _CompileNotice(Listener):
+    """A numba event listener: once per process, when a compile of one of loiter's functions has
+    run for :data:`NOTICE_AFTER` seconds, one line says so (the engine's kernels say more, up front)."""
+
+    def __init__(self):
+        self.depth = 0
+        self.timer = None
+        self.said = False
+
+    def on_start(self, event):
+        self.depth += 1
+        if self.depth == 1 and not self.said and not _ANNOUNCING[0]:
+            fn = getattr(event.data.get("dispatcher"), "py_func", None)
+            mod = getattr(fn, "__module__", "") or ""
+            if mod.startswith("loiter"):
+                self.timer = threading.Timer(NOTICE_AFTER, self._say, (f"{mod}.{fn.__qualname__}",))
+                self.timer.daemon = True
+                self.timer.start()
+
+    def on_end(self, event):
+        self.depth = max(0, self.depth - 1)
+        if self.depth == 0 and self.timer is not None:
+            self.timer.cancel()
+            self.timer = None
+
+    def _say(self, name: str) -> None:
+        if self.said or _ANNOUNCING[0]:
+            return
+        self.said = True
+        log.info("compiling %s and what it calls for the first run on this machine (numba: up to a minute "
+                 "of CPU time; cached on disk afterwards)", name)
+
+
+def install_compile_notice() -> None:
+    """Register :class:`_CompileNotice` for numba's compile events (once; loiter._jit does it)."""
+    from numba.core import event
+
+    if not any(isinstance(x, _CompileNotice) for x in getattr(event, "_registered", {}).get("numba:compile", ())):
+        event.register("numba:compile", _CompileNotice())
+
+
 @contextmanager
 def announce(name: str, what: str):
     """One line before a compile (what, and about how long, once per process and kernel), a
@@ -169,9 +218,11 @@ def announce(name: str, what: str):
         bar_thread = threading.Thread(target=_bar, args=(stop, est), daemon=True)
         bar_thread.start()
     c0 = time.process_time()
+    _ANNOUNCING[0] += 1
     try:
         yield
     finally:
+        _ANNOUNCING[0] -= 1
         stop.set()
         if bar_thread is not None:
             bar_thread.join()
