@@ -70,7 +70,7 @@ def test_a_small_job_runs_the_generic_kernel_and_compiles_the_other_in_the_backg
 
 
 def test_a_large_job_compiles_the_fixed_kinds_kernel_now_and_says_so(fakes, caplog):
-    generic, fixed, ready, started = fakes
+    generic, fixed, _ready, started = fakes
     with caplog.at_level(logging.INFO, logger="loiter"):
         assert _kernels.choose(0, 1, 1, _kernels.COMPILE_NOW_WORK, (1.0, 2)) is fixed
     assert fixed.compiled == [("float", "int")] and not generic.compiled and not started
@@ -79,7 +79,7 @@ def test_a_large_job_compiles_the_fixed_kinds_kernel_now_and_says_so(fakes, capl
 
 
 def test_with_nothing_compiled_the_fixed_kinds_kernel_is_compiled_first(fakes):
-    generic, fixed, ready, started = fakes
+    generic, fixed, _ready, started = fakes
     assert _kernels.choose(0, 1, 1, 1.0, (1.0,)) is fixed
     assert fixed.compiled and not generic.compiled and not started
 
