@@ -57,7 +57,7 @@ def _prefer_512_bit_vectors() -> None:
 
 _prefer_512_bit_vectors()
 
-from ._kernels import install_compile_notice  # noqa: E402 -- after numba's configuration above
+from ._kernels import install_compile_notice  # after numba's configuration above
 
 install_compile_notice()  # a long first compile says so in one line
 
