@@ -117,6 +117,21 @@ def test_the_compile_estimate_comes_from_the_last_compile_on_this_machine(tmp_pa
     assert _kernels.estimate_cpu_s("generic") == _kernels.DEFAULT_COMPILE_CPU_S["generic"]
 
 
+def test_one_background_compile_at_a_time(tmp_path, monkeypatch):
+    """A live compile's lock keeps a second one from starting (for any kinds)."""
+    lock = tmp_path / "compiling.lock"
+    lock.write_text(f"{os.getpid()}\n")  # this process is alive
+    monkeypatch.setenv("LOITER_BACKGROUND_COMPILE", "1")
+    monkeypatch.setattr(_kernels, "_BACKGROUND", {})
+    monkeypatch.setattr(_kernels, "_lock_path", lambda: lock)
+    monkeypatch.setattr(_kernels, "signature", lambda d, args: ("float64",))
+    started = []
+    monkeypatch.setattr(_kernels.subprocess, "Popen", lambda *a, **k: started.append(a))
+    assert _kernels.compile_in_background(0, 1, 1, (1.0,)) is None
+    assert _kernels.compile_in_background(1, 2, 3, (1.0,)) is None
+    assert not started
+
+
 def test_background_compile_can_be_turned_off(monkeypatch):
     monkeypatch.setenv("LOITER_BACKGROUND_COMPILE", "0")
     monkeypatch.setattr(_kernels, "_BACKGROUND", {})
@@ -187,10 +202,10 @@ def test_the_background_compile_puts_the_kernel_in_the_disk_cache(monkeypatch):
     monkeypatch.setattr(_kernels, "_BACKGROUND", {})
     proc = _kernels.compile_in_background(pre.tk, pre.ek, pre.lk, args)
     if proc is None:  # another process is compiling these kinds right now: its lock is there
-        assert _kernels._lock_path(pre.tk, pre.ek, pre.lk).exists()
+        assert _kernels._lock_path().exists()
         return
     assert proc.wait(timeout=900) == 0
-    assert not _kernels._lock_path(pre.tk, pre.ek, pre.lk).exists()
+    assert not _kernels._lock_path().exists()
     assert _kernels.is_ready(engine.kernel_for(pre.tk, pre.ek, pre.lk), args)
     # and the policy now picks it for a small job, with the same numbers as the generic kernel
     assert _kernels.choose(pre.tk, pre.ek, pre.lk, 1.0, args) is engine.kernel_for(pre.tk, pre.ek, pre.lk)

@@ -19,8 +19,8 @@ cached kernel loads in a fraction of a second. The policy (:func:`choose`), in o
 5. otherwise (a small job, the fixed-kinds kernel for these kinds not cached): the generic kernel
    runs now — compiled first if need be, about 14 s once the lane loop is cached, and then it
    serves every combination of kinds — and a background process compiles the fixed-kinds kernel
-   into the disk cache for the next run (:func:`compile_in_background`, at low priority, once per
-   kinds; ``LOITER_BACKGROUND_COMPILE=0`` turns it off).
+   into the disk cache for the next run (:func:`compile_in_background`, at low priority, one at a
+   time; ``LOITER_BACKGROUND_COMPILE=0`` turns it off).
 
 A compile longer than a moment says so in one line on the ``loiter`` logger (what it compiles,
 roughly how long it takes here — from the last compile on this machine, else a default), with a
@@ -243,10 +243,13 @@ def _bar(stop: threading.Event, expected_s: float) -> None:
 
 # --- compiling into the disk cache in the background ------------------------------------------------
 
-def _lock_path(tk: int, ek: int, lk: int) -> Path:
+def _lock_path() -> Path:
+    """One background compile at a time per cache: a command that meets forty combinations of
+    kinds (``loiter compare``) must not start forty compilers; the kinds it did not get to start
+    one on a later run."""
     import numba
 
-    return Path(numba.config.CACHE_DIR) / f"compiling-{tk}-{ek}-{lk}.lock"
+    return Path(numba.config.CACHE_DIR) / "compiling.lock"
 
 
 def _alive(pid: int) -> bool:
@@ -265,8 +268,8 @@ def background_enabled() -> bool:
 
 def compile_in_background(tk: int, ek: int, lk: int, args: tuple):
     """Start a detached, low-priority process that compiles the fixed-kinds kernel for ``args``'
-    types into the disk cache (once per kinds: a lock file in the cache folder keeps a second
-    process from starting while one runs). Returns the process, or None when none was started."""
+    types into the disk cache — once per kinds and process, and only while no other runs (a lock
+    file in the cache folder holds its pid). Returns the process, or None when none was started."""
     key = (int(tk), int(ek), int(lk))
     if not background_enabled() or key in _BACKGROUND:
         return None
@@ -274,12 +277,11 @@ def compile_in_background(tk: int, ek: int, lk: int, args: tuple):
 
     try:
         sig = signature(engine.kernel_for(*key), args)
-        lock = _lock_path(*key)
+        lock = _lock_path()
         lock.parent.mkdir(parents=True, exist_ok=True)
         try:
             pid = int(lock.read_text().split()[0])
-            if _alive(pid):
-                _BACKGROUND[key] = None
+            if _alive(pid):  # another compile runs: this kind's turn comes on a later run
                 return None
         except (OSError, ValueError, IndexError):
             pass
