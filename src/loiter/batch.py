@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import engine
+from . import _kernels, engine
 from .errors import ConfigError
 from .scenario import Scenario
 from .simulate import Prepared, check_memory, rerun_step_unstable
@@ -65,6 +65,8 @@ class Batch:
         if not (np.all(np.isfinite(self.xt0)) and np.all(np.isfinite(self.yt0))):
             raise ConfigError("starts: xt0 and yt0 must be finite")
         self.n = self.xt0.size
+        #: the kernel the last :meth:`run` used: ``"generic"`` or ``"fixed_kinds"`` (None before)
+        self.last_kernel: str | None = None
         self.run_ids = np.arange(self.n, dtype=np.int64) if run_ids is None else np.asarray(run_ids, np.int64)
         if self.run_ids.shape != (self.n,):
             raise ConfigError("run_ids: one id per start")
@@ -127,7 +129,8 @@ class Batch:
         ``early_stop`` ends a run once it has stayed on the loiter for ``hold`` (default one
         revolution, 2π); ``tol`` overrides the scenario's tolerance (fraction of ``R``);
         ``fixed_kinds`` forces (``True``) or forbids (``False``) the kernel compiled for this
-        scenario's component kinds (default: for large jobs, :func:`loiter.engine.kernel`).
+        scenario's component kinds (default: the policy of :mod:`loiter._kernels` — the fixed-kinds
+        kernel whenever it is compiled or cached on disk, or the job is large).
         """
         ids = np.arange(self.n) if run_ids is None else np.asarray(run_ids, np.int64)
         pre = self.pre
@@ -135,17 +138,23 @@ class Batch:
         n = ids.size
         met = np.full((n, engine.N_MET), np.nan)
         status = np.zeros(n, np.int8)
-        kernel = engine.kernel(pre.tk, pre.ek, pre.lk, n * pre.n_steps, fixed_kinds, width=pre.width)
+        kernel = None
 
         def run(p, sub):
             """The runs ``ids[sub]`` with the prepared step ``p``, results into ``met``/``status``."""
+            nonlocal kernel
             sel = {r: (self.rows[r][ids[sub]] if self.rows[r].shape[0] > 1 else self.rows[r]) for r in _ROWS}
             rec = np.full((sub.size, 1, engine.N_REC), np.nan)
             m = np.full((sub.size, engine.N_MET), np.nan)
             st = np.zeros(sub.size, np.int8)
             over = {"tol": tol, "hold": hold}
-            kernel(p.args(y0[sub], self.run_ids[ids[sub]], sel, stride=p.n_steps + 1, early_stop=early_stop,
-                          **{k: v for k, v in over.items() if v is not None}), rec, m, st)
+            args = (p.args(y0[sub], self.run_ids[ids[sub]], sel, stride=p.n_steps + 1, early_stop=early_stop,
+                           **{k: v for k, v in over.items() if v is not None}), rec, m, st)
+            if kernel is None:  # the policy: loiter._kernels
+                kernel = _kernels.choose(pre.tk, pre.ek, pre.lk, n * pre.n_steps, args, fixed_kinds, width=pre.width)
+                self.last_kernel = "fixed_kinds" if kernel is engine.kernel_for(pre.tk, pre.ek, pre.lk, pre.width) \
+                    else "generic"
+            kernel(*args)
             met[sub], status[sub] = m, st
 
         run(pre, np.arange(n))

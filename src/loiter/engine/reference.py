@@ -7,7 +7,6 @@ the two paths differ only in the integrator.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .. import observers, sensor, vehicle
 from ..targets import target_state
@@ -26,6 +25,8 @@ def run_reference(a: RunArgs, i: int, rtol=1e-10, atol=1e-12, method="DOP853", d
     The discrete processes use the same compiled functions as the RK4 kernels; between ticks the
     measurement and gust are held, so the adaptive integrator sees a smooth right-hand side.
     """
+    from scipy.integrate import solve_ivp  # here: importing it costs 0.3 s, and only this path needs it
+
     deriv = derivative if derivative_fn is None else derivative_fn
     veh, tp, wind, sp, ep, lp = (_row(r, i) for r in (a.veh, a.tp, a.wind, a.sp, a.ep, a.lp))
     tk, ek, lk = a.tk, a.ek, a.lk
