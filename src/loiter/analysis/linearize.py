@@ -71,7 +71,7 @@ def engine_derivative(pre, deriv, t: float, y: np.ndarray, gx: float = 0.0, gy: 
     """
     dy = np.empty(y.size)
     u, xt, yt, rho2 = deriv(t, y, dy, 0.0, True, gx, gy, pre.veh[0], pre.tk, pre.tp[0], pre.wind[0], pre.ek,
-                            pre.ep[0], pre.lk, pre.lp[0])
+                            pre.ep[0], pre.lk, pre.lp[0], (0.0,) * pre.width)
     return dy, float(u), float(xt), float(yt), float(rho2)
 
 
