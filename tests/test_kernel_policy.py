@@ -46,7 +46,7 @@ def fakes(monkeypatch):
     ready: set = set()
     started: list = []
     monkeypatch.setattr(engine, "run_batch", generic)
-    monkeypatch.setattr(engine, "kernel_for", lambda tk, ek, lk: fixed)
+    monkeypatch.setattr(engine, "kernel_for", lambda tk, ek, lk, width=None: fixed)
     monkeypatch.setattr(_kernels, "is_ready", lambda d, args: id(d) in ready)
     monkeypatch.setattr(_kernels, "compile_in_background", lambda *a: started.append(a[:3]))
     monkeypatch.setattr(_kernels, "_record", lambda name, cpu_s: None)
@@ -194,10 +194,8 @@ def test_the_background_compile_puts_the_kernel_in_the_disk_cache(monkeypatch):
     b.run(fixed_kinds=False)
     pre, n = b.pre, b.n
     y0 = b.initial_states(np.arange(n))
-    args = (y0, b.run_ids, np.uint64(pre.seed), b.rows["veh"], pre.tk, b.rows["tp"], b.rows["wind"], b.rows["sp"],
-            pre.ek, b.rows["ep"], pre.lk, b.rows["lp"], pre.sigma, pre.dt, pre.n_steps, pre.tick, pre.n_steps + 1,
-            pre.tol, pre.hold, pre.window_start, 20.0, True, np.full((n, 1, engine.N_REC), np.nan),
-            np.full((n, engine.N_MET), np.nan), np.zeros(n, np.int8))
+    args = (pre.args(y0, b.run_ids, b.rows, stride=pre.n_steps + 1, early_stop=True),
+            np.full((n, 1, engine.N_REC), np.nan), np.full((n, engine.N_MET), np.nan), np.zeros(n, np.int8))
     monkeypatch.setenv("LOITER_BACKGROUND_COMPILE", "1")
     monkeypatch.setattr(_kernels, "_BACKGROUND", {})
     proc = _kernels.compile_in_background(pre.tk, pre.ek, pre.lk, args)
@@ -232,7 +230,7 @@ _NOTICE = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("after, said", [(0.05, 1), (600.0, 0)])  # a first compile takes > 0.3 s
+@pytest.mark.parametrize("after, said", [(600.0, 0)])  # the line itself: the test below
 def test_a_long_compile_of_any_of_loiters_functions_says_so_once(tmp_path, after, said):
     (tmp_path / "loiter_probe_notice.py").write_text(
         "import numba\n\n@numba.njit(cache=True)\ndef g(x):\n    return x * x + 1.0\n")
@@ -245,3 +243,30 @@ def test_a_long_compile_of_any_of_loiters_functions_says_so_once(tmp_path, after
     assert len(lines) == said
     if said:
         assert "loiter_probe_notice.g" in lines[0] and "cached on disk afterwards" in lines[0]
+
+
+def test_the_compile_notice_says_one_line_once_when_a_compile_outlasts_the_threshold(monkeypatch, caplog):
+    """The listener on numba's compile events, fed events directly (no compile timing): a compile of
+    a loiter function that outlasts NOTICE_AFTER says one line, once per process; a short one and a
+    compile of another package's function say nothing."""
+    import time
+    import types
+
+    monkeypatch.setattr(_kernels, "NOTICE_AFTER", 0.01)
+
+    def event(module):
+        fn = types.SimpleNamespace(__module__=module, __qualname__="g")
+        return types.SimpleNamespace(data={"dispatcher": types.SimpleNamespace(py_func=fn)})
+
+    notice = _kernels._CompileNotice()
+    with caplog.at_level("INFO", logger=_kernels.log.name):
+        notice.on_start(event("numpy.other"))
+        time.sleep(0.2)
+        notice.on_end(event("numpy.other"))
+        assert not [r for r in caplog.records if r.getMessage().startswith("compiling")]
+        for _ in range(2):
+            notice.on_start(event("loiter.probe"))
+            time.sleep(0.2)
+            notice.on_end(event("loiter.probe"))
+    lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("compiling")]
+    assert len(lines) == 1 and "loiter.probe.g" in lines[0] and "cached on disk afterwards" in lines[0]

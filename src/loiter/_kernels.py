@@ -102,7 +102,8 @@ def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: boo
     from . import engine
 
     fixed = engine.kernel_for(tk, ek, lk, width)
-    generic = engine.kernel(tk, ek, lk, 0.0, False, width=width)
+    generic = engine.run_batch if width is None or int(width) == engine.kernels.DEFAULT_WIDTH \
+        else engine.generic_kernel(width)
     generic_ready = is_ready(generic, args)
     warm = generic_ready or lane_loop_cached()
     if fixed_kinds is None:
