@@ -12,9 +12,8 @@ from .. import wind as wind_model
 from .._jit import jit
 from ..guidance import control as guidance_control
 from ..guidance import loop_rate as guidance_loop_rate
-from ..guidance.relative import command as relative_command
 from ..guidance.relative import factor_bound as relative_factor_bound
-from ..guidance.relative import is_relative
+from ..guidance.relative import relative_inputs, relative_output
 from ..targets import target_state
 from ..wind import gust_update
 from .layout import IC, IE, IS, IW, IX, IY
@@ -46,16 +45,17 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
     z1, z2, z3 = observers.estimate(ek, ep, e, rho2, xt, yt)
     va = c * rvx + sn * rvy
     vl = -sn * rvx + c * rvy
-    u = guidance_control(lk, lp, z1, z2, z3, xt, yt, va, vl, t)
-    u_law = u
-    if is_relative(ek):  # a moving-target observer: the law flies relative to the estimated target
-        u = relative_command(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t)
+    # a moving-target observer: the law flies relative to the estimated target (its inputs in the
+    # frame of the estimated relative velocity); for every other observer xr, yr = z2, z3 and u = u_law
+    xr, yr, f = relative_inputs(ek, ep, e, z2, z3)
+    u_law = guidance_control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
+    u = relative_output(ek, ep, e, lp, u_law, f, z1, t)
     w, dw = vehicle.turn_rate(veh, u, y[IW])
     s = rho2 if continuous else s_held
     de = observers.rates(ek, ep, e, s, w, t)
     # the local stiffness (stage 1 keeps it; the other stages drop it and the compiler with them)
     lam = max(observers.stiffness(ek, ep, e, w, t)
-              + guidance_loop_rate(lk, lp, z1, z2, z3, xt, yt, va, vl, t, u_law, observers.feeds_back_input(ek))
+              + guidance_loop_rate(lk, lp, z1, xr, yr, xt, yt, va, vl, t, u_law, observers.feeds_back_input(ek))
               * relative_factor_bound(ek, ep),
               vehicle.stiffness(veh))
     return (c + wx, sn + wy, w, -w * sn, w * c, dw) + de, u, xt, yt, rho2, lam

@@ -93,16 +93,25 @@ def is_relative(ek):
     return ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY
 
 
-def command(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
-    """The turn command of the law ``lk`` flown relative to the target estimated by the observer
-    ``ek`` (state ``e``, a body-frame moving-target observer): the law's curvature in the frame of
-    the estimated relative velocity, times ``V³/(1 - w~1)``, plus the weave, saturated at the turn
-    limit ``lp[2]``."""
-    xr, yr, _, f = relative_frame(z2, z3, e[3], e[4], ep[mt.P_WMAX])
-    k = control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
-    umax = lp[2]
-    info = mt.velocity_information(ek, e)
-    return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+def relative_inputs(ek, ep, e, z2, z3):
+    """The law's inputs ``(x~, y~)`` in the frame of the relative velocity estimated by the observer
+    ``ek`` (state ``e``, a body-frame moving-target observer) and the turn-rate factor ``V³/(1 - w~1)``;
+    ``(z2, z3, 1.0)`` for every other observer. The engine then calls the law itself on them (so that a
+    custom law is bound in one place) and finishes with :func:`relative_output`."""
+    if is_relative(ek):
+        xr, yr, _, f = relative_frame(z2, z3, e[3], e[4], ep[mt.P_WMAX])
+        return xr, yr, f
+    return z2, z3, 1.0
+
+
+def relative_output(ek, ep, e, lp, k, f, z1, t):
+    """The turn command from the law's output ``k`` in the relative frame: ``f k`` plus the weave,
+    saturated at the turn limit ``lp[2]``; ``k`` itself for every other observer."""
+    if is_relative(ek):
+        umax = lp[2]
+        info = mt.velocity_information(ek, e)
+        return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+    return k
 
 
 def factor_bound(ek, ep):
@@ -134,32 +143,44 @@ def _is_relative(ek):
     return impl
 
 
-@overload(command, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
-def _command(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
-    """Compiled per state width: a state too short for a moving-target observer never reaches
-    this (``is_relative`` is false for every observer that fits it), and its body is the law alone."""
+@overload(relative_inputs, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
+def _relative_inputs(ek, ep, e, z2, z3):
+    """Compiled per state width: a state too short for a moving-target observer never needs the
+    relative frame (``is_relative`` is false for every observer that fits it)."""
+    width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
+    if width >= mt.n_total(7):
+        def impl(ek, ep, e, z2, z3):
+            if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
+                xr, yr, _, f = relative_frame(z2, z3, e[3], e[4], ep[mt.P_WMAX])
+                return xr, yr, f
+            return z2, z3, 1.0
+    else:
+        def impl(ek, ep, e, z2, z3):
+            return z2, z3, 1.0
+
+    return impl
+
+
+@overload(relative_output, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
+def _relative_output(ek, ep, e, lp, k, f, z1, t):
     width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
     n_cv, n_ca = mt.n_total(7), mt.n_total(11)
-
     if width >= n_ca:
-        def impl(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
-            xr, yr, _, f = relative_frame(z2, z3, e[3], e[4], ep[mt.P_WMAX])
-            k = control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
-            umax = lp[2]
-            if ek == mt.MT_CA_BODY:
-                info = K.velocity_information_ca_body(e)
-            else:
-                info = K.velocity_information_cv_body(e)
-            return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+        def impl(ek, ep, e, lp, k, f, z1, t):
+            if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
+                umax = lp[2]
+                info = K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY else K.velocity_information_cv_body(e)
+                return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+            return k
     elif width >= n_cv:
-        def impl(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
-            xr, yr, _, f = relative_frame(z2, z3, e[3], e[4], ep[mt.P_WMAX])
-            k = control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
-            umax = lp[2]
-            info = K.velocity_information_cv_body(e)
-            return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+        def impl(ek, ep, e, lp, k, f, z1, t):
+            if ek == mt.MT_CV_BODY:
+                umax = lp[2]
+                info = K.velocity_information_cv_body(e)
+                return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+            return k
     else:
-        def impl(ek, ep, e, lk, lp, z1, z2, z3, xt, yt, va, vl, t):
-            return control(lk, lp, z1, z2, z3, xt, yt, va, vl, t)
+        def impl(ek, ep, e, lp, k, f, z1, t):
+            return k
 
     return impl
