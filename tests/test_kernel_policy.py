@@ -45,7 +45,7 @@ def fakes(monkeypatch):
     generic, fixed = _Fake(), _Fake()
     ready: set = set()
     started: list = []
-    monkeypatch.setattr(engine, "run_batch", generic)
+    monkeypatch.setattr(engine, "generic_kernel", lambda width: generic)
     monkeypatch.setattr(engine, "kernel_for", lambda tk, ek, lk, width=None: fixed)
     monkeypatch.setattr(_kernels, "is_ready", lambda d, args: id(d) in ready)
     monkeypatch.setattr(_kernels, "compile_in_background", lambda *a: started.append(a[:3]))

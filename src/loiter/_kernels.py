@@ -15,7 +15,7 @@ cached kernel loads in a fraction of a second. The policy (:func:`choose`), in o
 4. nothing is compiled yet (a fresh install, or an edited component): compile the fixed-kinds
    kernel now — from nothing it is the cheaper of the two (about 41 s of CPU against 55 s for the
    generic kernel on a 2-core AMD EPYC), it runs faster, and it leaves the lane loop both kernels
-   share (:func:`loiter.engine.run_group`) in the cache;
+   share (:func:`loiter.engine.lanes.run_group`) in the cache;
 5. otherwise (a small job, the fixed-kinds kernel for these kinds not cached): the generic kernel
    runs now — compiled first if need be, about 14 s once the lane loop is cached, and then it
    serves every combination of kinds — and a background process compiles the fixed-kinds kernel
@@ -82,10 +82,8 @@ def is_ready(dispatcher, args) -> bool:
 
 
 def lane_loop_cached() -> bool:
-    """Whether the lane loop both kernels are built on (:func:`loiter.engine.run_group`) is in the
+    """Whether the lane loop both kernels are built on (:func:`loiter.engine.lanes.run_group`) is in the
     disk cache: then the generic kernel compiles in about a quarter of its cold time."""
-    from . import engine
-
     try:
         from .engine import lanes
 
@@ -102,8 +100,7 @@ def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: boo
     from . import engine
 
     fixed = engine.kernel_for(tk, ek, lk, width)
-    generic = engine.run_batch if width is None or int(width) == engine.kernels.DEFAULT_WIDTH \
-        else engine.generic_kernel(width)
+    generic = engine.generic_kernel(engine.kernels.DEFAULT_WIDTH if width is None else width)
     generic_ready = is_ready(generic, args)
     warm = generic_ready or lane_loop_cached()
     if fixed_kinds is None:

@@ -43,7 +43,6 @@ from numba.extending import overload
 from .._jit import jit
 from ..observers import _moving_target_kernels as K
 from ..observers import moving_target as mt
-from . import control
 
 #: relative speeds below this (normalised) leave the law's command as it is (the transformation
 #: is singular at V = 0, which needs a target as fast as the drone)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar, Literal
 
 import numpy as np
@@ -11,6 +12,13 @@ from .._jit import jit
 from ..units import Normalisation
 
 N_PARAMS = 16
+
+
+def floor_gain_bound(s0: float, floor: float) -> float:
+    """Upper bound on the gain ``|S⁻¹Cᵀ|`` of a Kalman-like observer whose information ``S`` starts
+    at ``s0 I`` and is held above ``floor`` (``inf`` without either)."""
+    lo = min(s0, floor)
+    return 1.0 / lo if lo > 0.0 else math.inf
 
 
 @jit

@@ -64,7 +64,7 @@ from pydantic import Field
 from .._config import Frozen
 from .._jit import jit
 from ..units import Normalisation
-from .base import N_PARAMS, prediction
+from .base import N_PARAMS, floor_gain_bound, prediction
 
 KALMAN_LIKE = 30
 
@@ -109,8 +109,7 @@ class KalmanLikeObserver(Frozen):
     @property
     def gain_bound(self) -> float:
         """Upper bound on ``|S⁻¹Cᵀ|`` (``inf`` without the safeguard)."""
-        lo = min(self.s0, self.floor)
-        return 1.0 / lo if lo > 0.0 else math.inf
+        return floor_gain_bound(self.s0, self.floor)
 
     def stiffness(self, umax: float, norm: Normalisation | None = None) -> np.ndarray:
         """Eigenvalues the RK4 step must resolve (for the step-size check), conservatively.

@@ -63,7 +63,7 @@ from .._jit import jit
 from ..units import Normalisation
 from . import _moving_target_kernels as K
 from ._moving_target_gen import MODELS, s_index
-from .base import N_PARAMS
+from .base import N_PARAMS, floor_gain_bound
 
 #: observer kinds, one per (target model, frame): the state size follows the kind
 MT_CV_BODY, MT_CV_WORLD, MT_CA_BODY, MT_CA_WORLD = 40, 41, 42, 43
@@ -213,8 +213,8 @@ class MovingTargetObserver(Frozen):
 
     @property
     def gain_bound(self) -> float:
-        lo = min(self.s0, self.floor)
-        return 1.0 / lo if lo > 0.0 else math.inf
+        """Upper bound on ``|S⁻¹Cᵀ|`` (``inf`` without the floor)."""
+        return floor_gain_bound(self.s0, self.floor)
 
     def stiffness(self, umax: float, norm: Normalisation | None = None) -> np.ndarray:
         """Eigenvalues the RK4 step must resolve at the start: the half disk of radius
