@@ -20,8 +20,11 @@ def plot_flight(ds, run: int = 0, title: str | None = None) -> Figure:
     d = ds.isel(run=run)
     R = float(ds.attrs["loiter_radius_m"])
     sigma = 1.0 if ds.attrs.get("direction", "ccw") == "ccw" else -1.0
-    fig = Figure(figsize=(12, 8.5), layout="constrained")
-    gs = fig.add_gridspec(2, 2, height_ratios=[1.6, 1])
+    # fixed margins for this one size: a constrained layout lays the figure out by drawing it, which
+    # was 60 % of the figure's time (and a third of a warm `loiter simulate`)
+    fig = Figure(figsize=(12, 8.5))
+    gs = fig.add_gridspec(2, 2, height_ratios=[1.6, 1], left=0.085, right=0.985, bottom=0.065, top=0.925,
+                          wspace=0.22, hspace=0.22)
     ax = fig.add_subplot(gs[0, 0])
     ax.plot(d.x, d.y, lw=1.0, color="C0", label="drone")
     ax.plot(d.x[0], d.y[0], "o", color="C0", ms=5)
