@@ -172,6 +172,9 @@ def _allowed_keys(model, loc) -> list[str]:
         fields = getattr(node, "model_fields", {})
         if part in fields:
             ann = fields[part].annotation
+            registered = [m for m in fields[part].metadata if callable(getattr(m, "members", None))]
+            if registered:  # a section validated through a component registry
+                ann = Annotated[ann, registered[0]]
         else:  # a union tag: pick the member whose discriminator literal equals it
             ann = None
             for member in _members(node):
@@ -192,6 +195,10 @@ def _members(tp) -> list:
 
     if isinstance(tp, type) and issubclass(tp, BaseModel):
         return [tp]
+    if typing.get_origin(tp) is Annotated:  # a section validated through a component registry
+        for m in typing.get_args(tp)[1:]:
+            if callable(getattr(m, "members", None)):
+                return m.members()
     out = []
     for a in typing.get_args(tp):
         out += _members(a)

@@ -5,15 +5,25 @@ function being compiled only, so a kernel would keep stale machine code after a 
 component it calls from another file. To rule that out the cache directory is keyed by a hash of
 the source of every module that defines compiled functions (or overloads): any edit to one of them gives a
 fresh cache (edits elsewhere keep it).
+
+A component registered from outside the package (:mod:`loiter._registry`) is compiled into the
+same kernels, whose cache key above does not see it: :func:`key_on_components` then moves every
+compiled function of the package to a cache directory keyed also on the sources of the registering
+modules (or, for a function without a source file, off the disk cache), so that machine code built
+with one set of components is never loaded with another.
 """
 
 from __future__ import annotations
 
 import hashlib
+import inspect
 import os
+import sysconfig
+import types
 from pathlib import Path
 
 import numba
+from numba.core.caching import NullCache
 
 _PKG = Path(__file__).resolve().parent
 
@@ -36,6 +46,76 @@ def _cache_dir() -> Path:
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(_cache_dir())
+
+#: every dispatcher made by :func:`jit` (what :func:`key_on_components` moves)
+_DISPATCHERS: list = []
+#: the source files of the components registered from outside the package, and whether one has none
+_EXTERNAL: dict[str, bytes] = {}
+_NO_DISK_CACHE = False
+_BASE_CACHE_DIR = numba.config.CACHE_DIR
+_LIBRARY_PATHS = tuple(p for p in {sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib", "purelib", "platlib")})
+
+
+def _sources(obj, seen: set, out: set) -> bool:
+    """Add to ``out`` the source files of ``obj`` (a function, a numba dispatcher or a class) and of
+    the functions it reaches through its globals outside the package and the installed libraries;
+    False if one of them has no source file."""
+    fn = getattr(obj, "py_func", obj)
+    if id(fn) in seen:
+        return True
+    seen.add(id(fn))
+    try:
+        path = inspect.getsourcefile(fn)
+    except TypeError:  # a builtin
+        return True
+    if path is None or not os.path.isfile(path):
+        return False
+    path = os.path.realpath(path)
+    if path.startswith(str(_PKG) + os.sep) or path.startswith(_LIBRARY_PATHS):
+        return True
+    out.add(path)
+    ok = True
+    if isinstance(fn, types.FunctionType):
+        for name in fn.__code__.co_names:
+            g = fn.__globals__.get(name)
+            if isinstance(g, (types.FunctionType, type)) or hasattr(g, "py_func"):
+                ok = _sources(g, seen, out) and ok
+    elif isinstance(fn, type):
+        for v in vars(fn).values():
+            if isinstance(v, types.FunctionType):
+                ok = _sources(v, seen, out) and ok
+    return ok
+
+
+def key_on_components(objects) -> None:
+    """Key the disk cache of every compiled function of the package also on the sources of
+    ``objects`` (a component's compiled functions and config class, registered from outside the
+    package), or take them off the disk cache if one of those has no source file."""
+    global _NO_DISK_CACHE
+    files: set = set()
+    if not all([_sources(o, set(), files) for o in objects]):
+        _NO_DISK_CACHE = True
+    for path in files:
+        _EXTERNAL[path] = Path(path).read_bytes()
+    if _NO_DISK_CACHE:
+        for d in _DISPATCHERS:
+            d._cache = NullCache()
+        return
+    h = hashlib.sha1()
+    for path in sorted(_EXTERNAL):
+        h.update(path.encode())
+        h.update(_EXTERNAL[path])
+    numba.config.CACHE_DIR = os.path.join(_BASE_CACHE_DIR, "components-" + h.hexdigest()[:16])
+    for d in _DISPATCHERS:
+        if not isinstance(d._cache, NullCache):
+            d.enable_caching()
+
+
+def engine_compiled() -> bool:
+    """Whether a function of the engine was compiled or loaded in this process (a component
+    registered afterwards would be missing from its dispatch)."""
+    return any(d.overloads for d in _DISPATCHERS
+               if (getattr(d.py_func, "__module__", "") or "").startswith("loiter.engine"))
 
 
 def _prefer_512_bit_vectors() -> None:
@@ -76,6 +156,15 @@ def jit(func=None, *, hot: bool = True, **kwargs):
         opts["_nrt"] = False
         opts["forceinline"] = True
     opts.update(kwargs)
+    if _NO_DISK_CACHE:
+        opts["cache"] = False
+
+    def make(f):
+        d = numba.njit(**opts)(f)
+        if hasattr(d, "overloads"):  # not with NUMBA_DISABLE_JIT (a plain function then)
+            _DISPATCHERS.append(d)
+        return d
+
     if func is None:
-        return lambda f: numba.njit(**opts)(f)
-    return numba.njit(**opts)(func)
+        return make
+    return make(func)

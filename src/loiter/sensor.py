@@ -30,6 +30,7 @@ from pydantic import Field, model_validator
 from . import rng
 from ._config import Frequency, Frozen, Integer, Length
 from ._jit import jit
+from ._registry import ComponentKind, Registry
 from .units import Normalisation
 
 SQUARED_RANGE, RANGE, SLANT_RANGE = 0, 1, 2
@@ -117,3 +118,11 @@ def squared_range(p, m):
         return m * m
     h = p[3]
     return m * m - h * h
+
+
+#: the sensor kinds (one config class, :class:`RangeSensor`, packs them by its ``kind`` field, and
+#: :func:`sample` serves them all)
+SENSORS: Registry[ComponentKind] = Registry("sensor", functions=("function",),
+                                            closed="sample dispatches over them by hand")
+for _name, _kind in KINDS.items():
+    SENSORS.add(ComponentKind(_kind, _name, None, sample))

@@ -7,13 +7,14 @@ measured range, as an unmodelled disturbance whose effect on the loiter is what 
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Union
+from typing import Literal
 
 import numpy as np
 from pydantic import Field, field_validator
 
 from ._config import Angle, Frozen, Length, Speed, Vector2, Velocity2
 from ._jit import jit
+from ._registry import ComponentKind, Registry, config_field
 from .units import Normalisation
 
 FIXED, CONSTANT_VELOCITY, WAYPOINTS, CIRCLE = 0, 1, 2, 3
@@ -110,10 +111,6 @@ class CircleTarget(Frozen):
         return abs(self.speed_)
 
 
-Target = Annotated[Union[FixedTarget, ConstantVelocityTarget, WaypointTarget, CircleTarget],
-                   Field(discriminator="kind")]
-
-
 @jit(inline="always")
 def target_state(kind, p, t):
     """Target position and velocity ``(x, y, vx, vy)`` at normalised time ``t``."""
@@ -150,3 +147,16 @@ def target_state(kind, p, t):
             return p[3 + 2 * j] + f * dx, p[4 + 2 * j] + f * dy, speed * dx / seg, speed * dy / seg
         arc -= seg
     return p[3], p[4], 0.0, 0.0
+
+
+#: the target kinds: one contract each (kind, name, config with ``pack(norm) -> (kind, p)``, and
+#: :func:`target_state`, the compiled function that serves them all)
+TARGETS: Registry[ComponentKind] = Registry("target", tag="kind", functions=("function",),
+                                            closed="target_state dispatches over them by hand")
+TARGETS.add(ComponentKind(FIXED, "fixed", FixedTarget, target_state))
+TARGETS.add(ComponentKind(CONSTANT_VELOCITY, "constant_velocity", ConstantVelocityTarget, target_state))
+TARGETS.add(ComponentKind(WAYPOINTS, "waypoints", WaypointTarget, target_state))
+TARGETS.add(ComponentKind(CIRCLE, "circle", CircleTarget, target_state))
+
+#: the ``[target]`` section: the config of a registered target kind, chosen by its ``kind`` string
+Target = config_field(TARGETS)

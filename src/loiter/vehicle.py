@@ -18,6 +18,7 @@ from pydantic import Field, field_validator, model_validator
 
 from ._config import Angle, AngularAcceleration, Frozen, Length, Speed, Time
 from ._jit import jit
+from ._registry import ComponentKind, Registry
 from .units import G0, Normalisation
 
 SERVO_TIME_CONSTANT = 0.1  # [s], used when only a rate limit is given
@@ -143,3 +144,10 @@ def stiffness(p):
     """A bound on ``|λ|`` of the turn dynamics' Jacobian: ``1/τ`` with a lag (``w' = (u - w)/τ``; the
     rate limit only lowers it), 0 without."""
     return p[3]
+
+
+#: the engine's vehicle model: one implementation (the Dubins/HALE model with turn lag and rate
+#: limit, :func:`turn_rate`; the 6-DOF JSBSim airframes fly outside the engine, loiter.aircraft)
+VEHICLE_MODELS: Registry[ComponentKind] = Registry("vehicle model", functions=("function",),
+                                                   closed="the engine has one vehicle model")
+VEHICLE_MODELS.add(ComponentKind(0, "dubins", Vehicle, turn_rate))

@@ -19,6 +19,7 @@ from pydantic import Field, model_validator
 from . import rng
 from ._config import Frozen, Speed, Time, Velocity2
 from ._jit import jit
+from ._registry import ComponentKind, Registry
 from .units import Normalisation
 
 N_PARAMS = 4
@@ -63,3 +64,9 @@ def gust_update(p, gx, gy, tick_dt, seed, run, k):
     q = sigma * math.sqrt(1.0 - phi * phi)
     return (phi * gx + q * rng.normal(seed, run, k, rng.GUST_XA, rng.GUST_XB),
             phi * gy + q * rng.normal(seed, run, k, rng.GUST_YA, rng.GUST_YB))
+
+
+#: the wind model: one implementation (steady wind and Gauss–Markov gusts, :func:`gust_update`)
+WIND_MODELS: Registry[ComponentKind] = Registry("wind model", functions=("function",),
+                                                closed="the engine has one wind model")
+WIND_MODELS.add(ComponentKind(0, "steady_and_gusts", Wind, gust_update))

@@ -173,7 +173,9 @@ def rebind(root, placeholder, replacement, compiled: bool = True):
     path calls ``replacement`` instead (``root`` itself if no path reaches it).
 
     The call graph is read from the functions' code: a global name bound to a function of this
-    package is followed. A path that goes through a module attribute (``module.fn(...)``) cannot be
+    package is followed, and a dispatch generated from a component registry (a function with a
+    ``rebind_calls`` hook, :mod:`loiter.guidance.contract`) is walked through the functions it
+    dispatches to. A path that goes through a module attribute (``module.fn(...)``) cannot be
     rebound and is refused with a ``RuntimeError`` naming it — a new function on the path can never
     silently keep the placeholder.
     """
@@ -185,6 +187,11 @@ def rebind(root, placeholder, replacement, compiled: bool = True):
             return memo[key]
         memo[key] = disp  # a recursive call keeps the function itself
         fn = getattr(disp, "py_func", disp)
+        hook = getattr(fn, "rebind_calls", None)
+        if hook is not None:  # a dispatch generated from a registry: it walks the functions it calls
+            new = hook(visit, compiled)
+            memo[key] = disp if new is None else new
+            return memo[key]
         names = set(_names(fn.__code__))
         ns = {}
         for name in names:

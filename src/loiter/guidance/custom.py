@@ -46,6 +46,7 @@ from .._jit import jit
 from ..errors import ConfigError
 from ..units import Normalisation
 from .base import base_params
+from .contract import LawKind, register
 
 CUSTOM = 99
 
@@ -54,6 +55,18 @@ CUSTOM = 99
 def custom_law(z1, z2, z3):
     """Placeholder bound to the user's function when a custom kernel is built (NaN otherwise)."""
     return math.nan
+
+
+@jit
+def control(p, z1, z2, z3):
+    """The custom law's command: ``σ fn(ẑ1, ẑ2, σ ẑ3)`` (its CW mirror for ``σ = -1``), ``fn`` bound in
+    place of :func:`custom_law` by :func:`loiter.engine.kernels.custom_kernel`."""
+    return p[0] * custom_law(z1, z2, p[0] * z3)
+
+
+#: the custom law in the engine's dispatch: no scenario section (a :class:`CustomLaw` is passed to
+#: ``simulate``), and no ``loop_rate`` of its own (the dispatch differentiates it along the rotation)
+register(LawKind(CUSTOM, "custom", "estimate", control, ("z1", "z2", "z3")))
 
 
 class CustomLawError(ConfigError):

@@ -109,6 +109,7 @@ from .._jit import jit
 from ..units import Normalisation
 from ._util import ROTATION_STEP, rotation_slope
 from .base import LawBase
+from .contract import LawKind, register
 
 FAST = 41
 
@@ -223,3 +224,6 @@ def loop_rate(p, z2, z3, u):
     ``u``: the command here)."""
     d = ROTATION_STEP
     return rotation_slope(control(p, z2 - d * z3, z3 + d * z2), u, control(p, z2 + d * z3, z3 - d * z2))
+
+
+register(LawKind(FAST, "fast", "estimate", control, ("z2", "z3"), loop_rate, ("z2", "z3"), config=FastLaw))

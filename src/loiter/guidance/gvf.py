@@ -36,6 +36,7 @@ from .._jit import jit
 from ..units import Normalisation
 from ._util import RHO_FLOOR, ROTATION_STEP, relative_range_rate, rotated_relative, rotation_slope, sat, wrap
 from .base import LawBase
+from .contract import LawKind, register
 
 GVF = 15
 
@@ -96,3 +97,7 @@ def loop_rate(p, xt, yt, va, vl, u):
     xm, ym, am, lm = rotated_relative(xt, yt, va, vl, -d)
     xp, yp, ap, lp = rotated_relative(xt, yt, va, vl, d)
     return rotation_slope(control(p, xm, ym, am, lm), u, control(p, xp, yp, ap, lp))
+
+
+register(LawKind(GVF, "gvf", "truth", control,
+                  ("xt", "yt", "va", "vl"), loop_rate, ("xt", "yt", "va", "vl"), config=GVFLaw))

@@ -34,6 +34,7 @@ from .._jit import jit
 from ..units import Normalisation
 from ._util import ROTATION_STEP, relative_range_rate, rotated_relative, rotation_slope, sat
 from .base import LawBase
+from .contract import LawKind, register
 
 L1 = 13
 
@@ -103,3 +104,7 @@ def loop_rate(p, xt, yt, va, vl, u):
     xm, ym, am, lm = rotated_relative(xt, yt, va, vl, -d)
     xp, yp, ap, lp = rotated_relative(xt, yt, va, vl, d)
     return rotation_slope(control(p, xm, ym, am, lm), u, control(p, xp, yp, ap, lp))
+
+
+register(LawKind(L1, "l1", "truth", control,
+                  ("xt", "yt", "va", "vl"), loop_rate, ("xt", "yt", "va", "vl"), config=L1Law))

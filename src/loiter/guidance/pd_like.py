@@ -28,6 +28,7 @@ from .._jit import jit
 from ..units import Normalisation
 from ._util import range_and_rate, range_rate_slope, sat
 from .base import LawBase
+from .contract import LawKind, register
 
 PD_LIKE = 12
 
@@ -84,3 +85,7 @@ def loop_rate(p, z1, z2, z3, u):
     rho, drho = range_and_rate(z1, z2)
     inner = p[1] + p[4] * drho + sat(p[5] * (rho - 1.0), p[6])
     return p[4] * range_rate_slope(z1, z3) if abs(inner) < p[2] else 0.0
+
+
+register(LawKind(PD_LIKE, "pd_like", "estimate", control,
+                  ("z1", "z2"), loop_rate, ("z1", "z2", "z3"), config=PDLikeLaw))

@@ -57,6 +57,7 @@ from .._jit import jit
 from ..units import Normalisation
 from ._util import range_and_rate, range_rate_slope, sat, sgn
 from .base import LawBase
+from .contract import LawKind, register
 
 SLIDING_MODE = 10
 
@@ -135,3 +136,7 @@ def loop_rate(p, z1, z2, z3, u):
     if not eps > 0.0 or not abs(surface(p, z1, z2)) < eps:
         return 0.0
     return p[2] / eps * range_rate_slope(z1, z3)
+
+
+register(LawKind(SLIDING_MODE, "sliding_mode", "estimate", control,
+                  ("z1", "z2"), loop_rate, ("z1", "z2", "z3"), config=SlidingModeLaw))

@@ -28,6 +28,7 @@ from .._jit import jit
 from .._vmath import exp
 from ..units import Normalisation
 from .base import LawBase
+from .contract import LawKind, register
 
 SMOOTH = 1
 
@@ -87,3 +88,6 @@ def control(p, z2):
     """``u = σ k(ẑ2)`` with ``p = [σ, u_loiter, ·, ·, ε, a, ...]``; the law's ``umax`` is the loiter
     turn rate (it flies the loiter circle at its own full turn)."""
     return p[0] * blend(z2, p[4], p[5] * p[1], p[1])
+
+
+register(LawKind(SMOOTH, "smooth", "estimate", control, ("z2",), loop_rate, ("z2", "z3"), config=SmoothLaw))

@@ -34,6 +34,7 @@ from .._jit import jit
 from ..units import Normalisation
 from ._util import range_and_rate, range_rate_slope, sat
 from .base import LawBase
+from .contract import LawKind, register
 
 TANGENT = 11
 
@@ -85,3 +86,7 @@ def loop_rate(p, z1, z2, z3, u):
     if rho <= rs or abs(p[4] * (drho + math.sqrt(rho * rho - rs * rs) / rho)) >= p[2]:
         return 0.0
     return p[4] * range_rate_slope(z1, z3)
+
+
+register(LawKind(TANGENT, "tangent", "estimate", control,
+                  ("z1", "z2"), loop_rate, ("z1", "z2", "z3"), config=TangentLaw))

@@ -42,6 +42,7 @@ from ..synthesis.feedback import u_star_scalar
 from ..units import Normalisation
 from ._util import ROTATION_STEP, rotation_slope
 from .base import LawBase
+from .contract import LawKind, register
 
 TIME_OPTIMAL = 40
 
@@ -90,3 +91,7 @@ def loop_rate(p, z2, z3, u):
         return 0.0
     d = ROTATION_STEP
     return rotation_slope(control(p, z2 - d * z3, z3 + d * z2), u, control(p, z2 + d * z3, z3 - d * z2))
+
+
+register(LawKind(TIME_OPTIMAL, "time_optimal", "estimate", control,
+                  ("z2", "z3"), loop_rate, ("z2", "z3"), config=TimeOptimalLaw))

@@ -23,12 +23,13 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Annotated, Callable, Union
+from typing import Callable
 
 from numba.core import types as nbtypes
 from numba.extending import overload
-from pydantic import Field
 
+from .. import _jit
+from .._registry import Registry, config_field
 from . import luenberger
 from .base import N_PARAMS, STATE_FEEDBACK, StateFeedback
 from .luenberger import LUENBERGER, LuenbergerObserver, error_matrix
@@ -40,11 +41,7 @@ from .kalman_like import KALMAN_LIKE, KalmanLikeObserver
 from . import moving_target
 from .moving_target import MovingTargetObserver
 
-Observer = Annotated[Union[LuenbergerObserver, StateFeedback, SuperTwistingDifferentiator,
-                           KalmanLikeObserver, EKFObserver, MovingTargetObserver],
-                     Field(discriminator="kind")]
-
-__all__ = ["N_PARAMS", "ObserverKind", "max_states", "register", "registered", "STATE_FEEDBACK", "LUENBERGER", "LuenbergerObserver", "Observer",
+__all__ = ["N_PARAMS", "OBSERVERS", "ObserverKind", "max_states", "register", "registered", "STATE_FEEDBACK", "LUENBERGER", "LuenbergerObserver", "Observer",
            "StateFeedback", "derivative", "error_matrix", "estimate", "feeds_back_input", "n_states", "rates",
            "stiffness",
            "DIFFERENTIATOR", "SuperTwistingDifferentiator",
@@ -64,6 +61,9 @@ class ObserverKind:
     * ``feeds_back_input``: whether the estimate is driven by ``u`` (the factor on a law's loop gain).
 
     ``truth``: the estimate is the true ``z`` (state feedback; no states of its own).
+    ``config``: its config class (``kind: Literal[name] = name``, ``pack(norm) -> (kind, p)``,
+    ``initial_state``, ``stiffness``, ``n_states``; its fields are its validation), the scenario's
+    ``[observer]`` section; ``None``: a second kind packed by another entry's config.
     """
 
     kind: int
@@ -74,33 +74,31 @@ class ObserverKind:
     local_stiffness: Callable | None = None
     feeds_back_input: bool = True
     truth: bool = False
+    config: type | None = None
 
 
-_REGISTRY: dict[int, ObserverKind] = {}
+OBSERVERS: Registry[ObserverKind] = Registry("observer", tag="kind",
+                                             functions=("rates", "estimate", "local_stiffness"))
+_REGISTRY = OBSERVERS._entries
 _GENERATED = False  # set once a compiled dispatch was generated: later registrations would be missed
+OBSERVERS.freeze_when(lambda: _GENERATED or _jit.engine_compiled())
 
 
 def register(entry: ObserverKind) -> ObserverKind:
     """Add an observer to the engine's dispatch (a ``ValueError`` for a kind or name taken, a bad
     state size or missing rates). Register before the first run of the process: the compiled
     dispatch is generated when a kernel is first compiled."""
-    if not isinstance(entry.kind, int) or isinstance(entry.kind, bool):
-        raise ValueError(f"observer {entry.name!r}: kind must be an int, got {entry.kind!r}")
-    if entry.kind in _REGISTRY:
-        raise ValueError(f"observer kind {entry.kind} is taken by {_REGISTRY[entry.kind].name!r}")
-    if any(o.name == entry.name for o in _REGISTRY.values()):
-        raise ValueError(f"observer name {entry.name!r} is registered already")
     if not isinstance(entry.n_states, int) or entry.n_states < 0:
         raise ValueError(f"observer {entry.name!r}: n_states must be an int >= 0, got {entry.n_states!r}")
     if not entry.truth and entry.rates is None:
         raise ValueError(f"observer {entry.name!r}: rates are required")
     if not entry.truth and entry.estimate is None and entry.n_states < 3:
         raise ValueError(f"observer {entry.name!r}: with fewer than 3 states it needs its own estimate")
-    if _GENERATED:
-        raise RuntimeError(f"observer {entry.name!r} registered after the engine's dispatch was compiled; "
-                           "register it when its module is imported, before the first run")
-    _REGISTRY[entry.kind] = entry
-    return entry
+    declared = getattr(entry.config, "n_states", None)
+    if isinstance(declared, int) and declared != entry.n_states:
+        raise ValueError(f"observer {entry.name!r}: {entry.config.__name__}.n_states is "
+                         f"{entry.config.n_states}, registered as {entry.n_states}")
+    return OBSERVERS.add(entry)
 
 
 def registered() -> tuple[ObserverKind, ...]:
@@ -113,19 +111,26 @@ def max_states() -> int:
     return max(o.n_states for o in _REGISTRY.values())
 
 
-register(ObserverKind(STATE_FEEDBACK, "state_feedback", StateFeedback.n_states, truth=True))
+register(ObserverKind(STATE_FEEDBACK, "state_feedback", StateFeedback.n_states, truth=True, config=StateFeedback))
 register(ObserverKind(LUENBERGER, "luenberger", LuenbergerObserver.n_states, luenberger.rates,
-                      local_stiffness=luenberger.local_stiffness))
+                      local_stiffness=luenberger.local_stiffness, config=LuenbergerObserver))
 register(ObserverKind(DIFFERENTIATOR, "differentiator", SuperTwistingDifferentiator.n_states,
-                      differentiator.rates, differentiator.estimate, feeds_back_input=False))
+                      differentiator.rates, differentiator.estimate, feeds_back_input=False,
+                      config=SuperTwistingDifferentiator))
 register(ObserverKind(KALMAN_LIKE, "kalman_like", KalmanLikeObserver.n_states, kalman_like.rates,
-                      local_stiffness=kalman_like.local_stiffness))
-register(ObserverKind(EKF, "ekf", EKFObserver.n_states, ekf.rates, local_stiffness=ekf.local_stiffness))
+                      local_stiffness=kalman_like.local_stiffness, config=KalmanLikeObserver))
+register(ObserverKind(EKF, "ekf", EKFObserver.n_states, ekf.rates, local_stiffness=ekf.local_stiffness,
+                      config=EKFObserver))
 # the moving-target observers' body-frame continuous forms (docs/moving-target.md), one kind per lift
+# (one config class: its ``lift`` field picks the kind it packs)
 register(ObserverKind(moving_target.MT_CV_BODY, "moving_target", moving_target.n_total(7),
-                      moving_target.engine_rates_cv, local_stiffness=moving_target.engine_stiffness_cv))
+                      moving_target.engine_rates_cv, local_stiffness=moving_target.engine_stiffness_cv,
+                      config=MovingTargetObserver))
 register(ObserverKind(moving_target.MT_CA_BODY, "moving_target_constant_acceleration", moving_target.n_total(11),
                       moving_target.engine_rates_ca, local_stiffness=moving_target.engine_stiffness_ca))
+
+#: the ``[observer]`` section: the config of a registered observer, chosen by its ``kind`` string
+Observer = config_field(OBSERVERS)
 
 
 def _entry(kind) -> ObserverKind | None:
