@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._jit import jit
+
 CCW = "ccw"
 CW = "cw"
 DIRECTIONS = (CCW, CW)
@@ -46,16 +48,28 @@ def world_rhs(state: np.ndarray, u: np.ndarray, target_velocity: np.ndarray | No
     return np.stack([np.cos(th) - vx, np.sin(th) - vy, np.broadcast_to(u, np.shape(th))], axis=-1)
 
 
+def rotate(c, s, x, y):
+    """Paper eq. (3), the one place it is written: ``(x~, y~) = R(θ) (x, y)`` given the heading's
+    cosine ``c`` and sine ``s`` (the engine integrates the heading vector, not ``θ``): the
+    position (or velocity) ``(x, y)`` relative to the target in the drone's axes, ``x~`` along the
+    heading and ``y~`` to its left (docs/theory.md §1). Scalars or NumPy arrays;
+    :func:`rotate_compiled` is the same function compiled, what the engine calls."""
+    return c * x + s * y, -s * x + c * y
+
+
+#: :func:`rotate` compiled (called by the engine's right-hand side; the same expression, so the same
+#: numbers as the NumPy form)
+rotate_compiled = jit(rotate)
+
+
 def world_to_moving(x, y, theta):
     """Paper eq. (3): ``(x~, y~) = R(θ) (x, y)``."""
-    c, s = np.cos(theta), np.sin(theta)
-    return c * x + s * y, -s * x + c * y
+    return rotate(np.cos(theta), np.sin(theta), x, y)
 
 
 def moving_to_world(xt, yt, theta):
     """Inverse of eq. (3): ``(x, y) = R(θ)ᵀ (x~, y~)``; the heading is not observable, so it is an input."""
-    c, s = np.cos(theta), np.sin(theta)
-    return c * xt - s * yt, s * xt + c * yt
+    return rotate(np.cos(theta), -np.sin(theta), xt, yt)  # R(θ)ᵀ = R(-θ)
 
 
 def moving_rhs(xt, yt, u, vt_along=0.0, vt_left=0.0):

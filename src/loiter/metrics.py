@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .dynamics import rotate
 from .engine import layout
 
 
@@ -22,7 +23,8 @@ def reduced_from_recording(rec: np.ndarray):
     px, py = f["x"] - f["target_x"], f["y"] - f["target_y"]
     nrm = np.hypot(f["cos_theta"], f["sin_theta"])  # 1 up to the reference integrator's tolerance
     c, s = f["cos_theta"] / nrm, f["sin_theta"] / nrm
-    return c * px + s * py, -s * px + c * py, px**2 + py**2
+    xt, yt = rotate(c, s, px, py)
+    return xt, yt, px**2 + py**2
 
 
 def on_loiter(radius_error, yt, sigma: float, tol):

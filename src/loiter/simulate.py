@@ -17,6 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from . import _kernels, engine, metrics, observers
+from .dynamics import rotate
 from .errors import ConfigError
 from .guidance import CustomLaw
 from .guidance.custom import CustomLawError, check_numba_return_type
@@ -269,7 +270,7 @@ def initial_states(sc: Scenario, law) -> np.ndarray:
     xT, yT, _, _ = target_state(tk, tp, 0.0)
     px, py = y0[:, engine.IX] - xT, y0[:, engine.IY] - yT
     c, s = np.cos(head), np.sin(head)
-    xt, yt = c * px + s * py, -s * px + c * py
+    xt, yt = rotate(c, s, px, py)  # paper eq. (3)
     est = sc.estimate
     if est.mode == "range_only":
         zhat = np.stack([px**2 + py**2, 0 * px, 0 * px], axis=1)

@@ -32,6 +32,7 @@ from pydantic import BaseModel, Field, model_validator
 from ..engine import layout
 from ..engine.kernels import FIXED_KINDS_MIN_WORK
 from .._config import Frozen
+from ..dynamics import rotate
 from ..batch import Batch
 from ..errors import ConfigError
 from ..scenario import Scenario, scenario_from_dict
@@ -265,7 +266,8 @@ class MonteCarloSpec(Frozen):
             pos, head = sc.initial.arrays()
             R = sc.loiter_radius
             c, s = np.cos(head[0]), np.sin(head[0])
-            xt, yt = (c * pos[0, 0] + s * pos[0, 1]) / R, (-s * pos[0, 0] + c * pos[0, 1]) / R
+            xt, yt = rotate(c, s, pos[0, 0], pos[0, 1])  # paper eq. (3)
+            xt, yt = xt / R, yt / R
             starts = {"xt0": np.full(self.runs, xt), "yt0": np.full(self.runs, yt)}
         else:
             starts = {"xt0": rng.uniform(-self.extent, self.extent, self.runs),

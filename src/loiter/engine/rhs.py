@@ -10,6 +10,7 @@ from __future__ import annotations
 from .. import observers, sensor, vehicle
 from .. import wind as wind_model
 from .._jit import jit
+from ..dynamics import rotate_compiled as rotate
 from ..guidance import control as guidance_control
 from ..guidance import loop_rate as guidance_loop_rate
 from ..guidance.relative import factor_bound as relative_factor_bound
@@ -34,8 +35,7 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
     py = y[IY] - yT
     c = y[IC]
     sn = y[IS]
-    xt = c * px + sn * py
-    yt = -sn * px + c * py
+    xt, yt = rotate(c, sn, px, py)  # paper eq. (3)
     rho2 = px * px + py * py
     wx = wind[wind_model.I_VX] + gx
     wy = wind[wind_model.I_VY] + gy
@@ -43,8 +43,7 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
     rvy = sn + wy - vTy
     e = y[IE:]
     z1, z2, z3 = observers.estimate(ek, ep, e, rho2, xt, yt)
-    va = c * rvx + sn * rvy
-    vl = -sn * rvx + c * rvy
+    va, vl = rotate(c, sn, rvx, rvy)
     # a moving-target observer: the law flies relative to the estimated target (its inputs in the
     # frame of the estimated relative velocity); for every other observer xr, yr = z2, z3 and u = u_law
     xr, yr, f = relative_inputs(ek, ep, e, z2, z3)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..dynamics import rotate
 from ..errors import ConfigError
 
 __all__ = ["animate_flight", "frame_indices", "open_flight"]
@@ -169,7 +170,8 @@ def animate_flight(result, out_path, *, run: int = 0, fps: int = 15, frames: int
     n_ok = int(np.flatnonzero(ok)[-1]) + 1 if ok.any() else 0
     idx = frame_indices(n_ok, frames=frames, stride=stride)
     c, s = np.cos(th), np.sin(th)
-    ex, ey = tx + R * (c * z2 - s * z3), ty + R * (s * z2 + c * z3)  # estimate-implied position
+    mx, my = rotate(c, -s, z2, z3)  # the inverse of paper eq. (3): R(θ)ᵀ (ẑ2, ẑ3)
+    ex, ey = tx + R * mx, ty + R * my  # estimate-implied position
     dist = d.circle_dist.values
     dt_rec = float(t[1] - t[0]) if t.size > 1 else 1.0
     if trail_s is None:  # two loiter revolutions

@@ -41,6 +41,7 @@ from numba.core import types as nbtypes
 from numba.extending import overload
 
 from .._jit import jit
+from ..dynamics import rotate_compiled as rotate
 from ..observers import _moving_target_kernels as K
 from ..observers import moving_target as mt
 
@@ -66,7 +67,8 @@ def relative_frame(z2, z3, w1, w2, wmax):
         return z2, z3, V, 1.0
     cb = a / V
     sb = b / V
-    return cb * z2 + sb * z3, -sb * z2 + cb * z3, V, V * V * V / a
+    xr, yr = rotate(cb, sb, z2, z3)  # eq. (3) with the relative velocity's direction for the heading
+    return xr, yr, V, V * V * V / a
 
 
 #: the weave is flown only while the estimated range is beyond this (loiter radii): on the circle
