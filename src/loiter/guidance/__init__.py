@@ -18,10 +18,9 @@ from __future__ import annotations
 
 from .._registry import config_field
 from . import smooth
-from ._util import ROTATION_STEP, rotation_slope
 from .base import LawBase
 from .contract import LAWS, LawKind, control, loop_rate, register, registered
-from .custom import CUSTOM, CustomLaw, custom_law
+from .custom import CustomLaw
 from .smooth import SmoothLaw
 # baselines (docs/theory.md §11): range-only laws of (ρ, ρ') read from the estimate, and full-state laws
 from . import gvf, l1, pd_like, sliding_mode, tangent, vector_field
