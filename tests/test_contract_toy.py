@@ -1,0 +1,344 @@
+"""A guidance law and an observer added from outside the package, through the public contract only
+(``loiter.guidance.register`` / ``LawKind``, ``loiter.observers.register`` / ``ObserverKind``): no
+other file is edited.
+
+* the toy law: a proportional law on the estimate's ``ẑ2 = x~``, ``u = σ sat(1 + k ẑ2, umax)``
+  (with ``V = x̄² + ȳ²`` of docs/theory.md §4, ``V' = 2 x̄ (1 - u) = -2k x̄²`` where unsaturated);
+* the toy observer: the paper's observer, eq. (8), with one extra decoupled state ``q' = -a q``, a
+  decaying bias on its output ``ẑ2`` (so the fourth state is seen by the law and in the recording).
+
+The components are registered in a child process (:func:`register_toys`): a registration keys
+the compiled-kernel cache of the process that makes it, and the suite's own processes keep theirs.
+The child flies the toy pair in :func:`loiter.simulate` and in the fixed-kinds kernel
+(:func:`loiter.engine.kernel_for`); the parent integrates the same equations with SciPy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+from typing import ClassVar, Literal
+
+import numba
+import numpy as np
+import pytest
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.integrate import solve_ivp
+
+import loiter
+from loiter import guidance, observers
+
+HERE = Path(__file__).resolve().parent
+
+TOY_LAW, TOY_OBSERVER = 77, 78
+
+
+# --- the toy law -----------------------------------------------------------------------------
+
+class ToyProportionalLaw(guidance.LawBase):
+    """``u = σ sat(1 + gain ẑ2, umax)``."""
+
+    law: Literal["toy_proportional"] = "toy_proportional"
+    gain: float = Field(1.5, gt=0.0)
+
+    def pack(self, norm, umax):
+        p = self.base_params(umax)
+        p[4] = self.gain
+        return TOY_LAW, p
+
+
+@numba.njit
+def toy_control(p, z2):
+    return p[0] * min(max(1.0 + p[4] * z2, -p[2]), p[2])
+
+
+# --- the toy observer ------------------------------------------------------------------------
+
+class ToyObserver(BaseModel):
+    """The paper's observer (gain ``K = (α, 2, 0)``) and a decoupled bias ``q' = -decay q`` on its
+    ``ẑ2``, starting at ``bias0``."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    kind: Literal["toy_biased"] = "toy_biased"
+    alpha: float = Field(3.0, gt=0.0)
+    decay: float = Field(0.5, gt=0.0)
+    bias0: float = 0.4
+
+    n_states: ClassVar[int] = 4
+
+    def pack(self, norm):
+        p = np.zeros(observers.N_PARAMS)
+        p[0], p[1] = self.alpha, self.decay
+        return TOY_OBSERVER, p
+
+    def initial_state(self, zhat0):
+        zhat0 = np.asarray(zhat0, float)
+        return np.concatenate([zhat0, np.full(zhat0.shape[:-1] + (1,), self.bias0)], axis=-1)
+
+    def stiffness(self, umax, norm=None):
+        lam = [np.linalg.eigvals(np.array([[-self.alpha, 2.0, 0.0], [-2.0, 0.0, u], [0.0, -u, 0.0]]))
+               for u in np.linspace(-umax, umax, 9)]
+        return np.concatenate(lam + [np.array([-self.decay])])
+
+
+@numba.njit
+def toy_rates(p, e, s, u, t):
+    innov = e[0] - s
+    return (2.0 * e[1] - p[0] * innov, u * e[2] + 1.0 - 2.0 * innov, -u * e[1], -p[1] * e[3])
+
+
+@numba.njit
+def toy_estimate(p, e):
+    return e[0], e[1] + e[3], e[2]
+
+
+@numba.njit
+def toy_stiffness(p, e, u, t):
+    return max(p[0], abs(u), p[1]) + 2.0
+
+
+def register_toys():
+    """Register the toy law and observer (what a user's module does when it is imported)."""
+    guidance.register(guidance.LawKind(TOY_LAW, "toy_proportional", "estimate", toy_control, ("z2",),
+                                       config=ToyProportionalLaw))
+    observers.register(observers.ObserverKind(TOY_OBSERVER, "toy_biased", 4, toy_rates, toy_estimate,
+                                              toy_stiffness, config=ToyObserver))
+
+
+# --- the scenario and the independent integration --------------------------------------------
+
+#: airspeed 1 m/s, minimum turn radius 1 m, loiter radius 2 m (so umax = 2 loiter rates): R/v = 2 s
+SCENARIO_TOML = """
+name = "toy"
+[vehicle]
+speed = "1 m/s"
+turn_radius = "1 m"
+[observer]
+kind = "toy_biased"
+alpha = 3.0
+decay = 0.5
+bias0 = 0.4
+[guidance]
+law = "toy_proportional"
+radius = "2 m"
+gain = 1.5
+[initial]
+position = [["3 m", "-1 m"], ["-4 m", "5 m"]]
+heading = [20.0, -110.0]
+[estimate]
+mode = "truth"
+[run]
+horizon = "120 s"
+dt = "0.02 s"
+stride = 25
+"""
+
+CHILD = textwrap.dedent("""
+    import json, sys
+    import numpy as np
+    sys.path.insert(0, {here!r})
+    import test_contract_toy as T
+    T.register_toys()
+    from loiter import engine, guidance, simulate
+    from loiter.scenario import scenario_from_dict
+    import tomllib
+    from loiter.simulate import Prepared
+    sc = scenario_from_dict(tomllib.loads(T.SCENARIO_TOML))
+    ds = simulate(sc)
+    half = simulate(sc.replace(**{{"run.dt": "0.01 s", "run.stride": 50}}))  # the same recording times
+    pre = Prepared(sc)
+    n = pre.y0.shape[0]
+    rec = np.full((n, pre.n_steps // pre.stride + 1, engine.N_REC), np.nan)
+    met = np.full((n, engine.N_MET), np.nan)
+    status = np.zeros(n, dtype=np.int8)
+    kernel = engine.kernel_for(pre.tk, pre.ek, pre.lk, pre.width)
+    kernel(pre.args(pre.y0, np.arange(n, dtype=np.int64)), rec, met, status)
+    try:
+        guidance.register(guidance.LawKind(79, "toy_late", "estimate", T.toy_control, ("z2",)))
+        again = "accepted"
+    except (RuntimeError, ValueError) as exc:
+        again = str(exc)
+    np.savez({out!r}, t=ds.time.values, x=ds.x.values, y=ds.y.values, theta=ds.theta.values,
+             zhat=ds.zhat.values, status=ds.status.values, x_half=half.x.values, y_half=half.y.values,
+             theta_half=half.theta.values, zhat_half=half.zhat.values, fixed=rec, fixed_status=status,
+             R=float(ds.attrs["loiter_radius_m"]), T=float(ds.attrs["time_scale_s"]))
+    print(json.dumps({{"again": again}}))
+""")
+
+
+def reference(y0, t_eval, alpha=3.0, decay=0.5, gain=1.5, umax=2.0):
+    """The same closed loop (normalised, fixed target at the origin, exact squared range) by SciPy:
+    the world-frame kinematics (paper eq. 1), the toy observer and the toy law."""
+    def f(t, y):
+        x, yy, th, e1, e2, e3, q = y
+        u = min(max(1.0 + gain * (e2 + q), -umax), umax)
+        innov = e1 - (x * x + yy * yy)
+        return [np.cos(th), np.sin(th), u, 2.0 * e2 - alpha * innov, u * e3 + 1.0 - 2.0 * innov, -u * e2,
+                -decay * q]
+
+    sol = solve_ivp(f, (0.0, t_eval[-1]), y0, method="DOP853", rtol=1e-11, atol=1e-12, t_eval=t_eval)
+    assert sol.success
+    return sol.y
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory):
+    out = tmp_path_factory.mktemp("toy") / "toy.npz"
+    child = subprocess.run([sys.executable, "-c", CHILD.format(here=str(HERE), out=str(out))],
+                           capture_output=True, text=True, timeout=1800, env={**os.environ})
+    assert child.returncode == 0, child.stderr[-3000:]
+    return dict(np.load(out)), json.loads(child.stdout.strip().splitlines()[-1])
+
+
+def test_the_toy_pair_flies_the_equations_an_independent_integration_gives(flown):
+    """RK4 at dt = 0.01 R/v and 0.005 R/v against DOP853 at rtol 1e-11: within 1e-5 R, and the
+    error falls with the step in every run — by more than 2x for half the step: where the law
+    saturates its command has a kink, across which an RK4 step is only second order (a run that
+    crosses one converges at order 2 once the step is small enough, one that does not at order 4;
+    measured: 3.6e-6 -> 1.4e-6 R and 2.8e-8 -> 1.7e-9 R)."""
+    d, _ = flown
+    R, T = d["R"], d["T"]
+    assert R == 2.0 and T == 2.0
+    assert np.all(d["status"] == 0)  # both runs converge onto the loiter
+    tn = d["t"] / T
+    errors = {"": [], "_half": []}
+    for run, (pos, head) in enumerate((((3.0, -1.0), 20.0), ((-4.0, 5.0), -110.0))):
+        x0, y0, th0 = pos[0] / R, pos[1] / R, np.radians(head)
+        c, s = np.cos(th0), np.sin(th0)
+        # the truth estimate: (rho^2, x~, y~) of eq. (3); the bias starts at 0.4
+        ref = reference([x0, y0, th0, x0 * x0 + y0 * y0, c * x0 + s * y0, -s * x0 + c * y0, 0.4], tn)
+        for tag in errors:
+            got = [d["x" + tag][run] / R, d["y" + tag][run] / R, d["theta" + tag][run],
+                   d["zhat" + tag][run, :, 0], d["zhat" + tag][run, :, 1], d["zhat" + tag][run, :, 2]]
+            want = [ref[0], ref[1], ref[2], ref[3], ref[4] + ref[6], ref[5]]  # ẑ2: the biased output
+            errors[tag].append(max(float(np.max(np.abs(g - w))) for g, w in zip(got, want)))
+        # it really loiters: on the circle of radius R at the end, the bias gone
+        assert abs(np.hypot(ref[0][-1], ref[1][-1]) - 1.0) < 1e-3
+        assert abs(ref[6][-1]) < 1e-10
+    assert max(errors[""]) < 1e-5, errors
+    assert all(h < f / 2 for f, h in zip(errors[""], errors["_half"])), errors
+
+
+def test_the_fixed_kinds_kernel_gives_simulates_numbers_bitwise(flown):
+    d, _ = flown
+    rec = d["fixed"]
+    from loiter.engine import layout
+
+    assert np.array_equal(d["fixed_status"], d["status"])
+    assert np.array_equal(rec[..., layout.REC_X] * d["R"], d["x"])
+    assert np.array_equal(rec[..., layout.REC_ZHAT1:layout.REC_ZHAT3 + 1], d["zhat"])
+
+
+def test_a_second_registration_is_refused_once_the_engine_is_compiled(flown):
+    _, msg = flown
+    assert "registered after the engine's dispatch was compiled" in msg["again"]
+
+
+def test_the_toy_configs_are_accepted_by_the_scenario_and_the_registries_refuse_duplicates(tmp_path):
+    """In a child: TOML, dict and ``replace`` take the toy sections; an unknown law still lists the
+    allowed names (the toy's among them); a kind or a name taken is refused."""
+    code = textwrap.dedent(f"""
+        import sys, tomllib
+        sys.path.insert(0, {str(HERE)!r})
+        import test_contract_toy as T
+        T.register_toys()
+        from loiter import guidance, observers
+        from loiter.errors import ConfigError
+        from loiter.scenario import Scenario, load_scenario, scenario_from_dict
+        p = {str(tmp_path / "toy.toml")!r}
+        open(p, "w").write(T.SCENARIO_TOML)
+        sc = load_scenario(p)
+        assert isinstance(sc.guidance, T.ToyProportionalLaw) and isinstance(sc.observer, T.ToyObserver)
+        assert scenario_from_dict(tomllib.loads(sc.to_toml())) == sc
+        s2 = Scenario().replace(guidance={{"law": "toy_proportional", "gain": 2.0}}, observer={{"kind": "toy_biased"}})
+        assert s2.guidance.gain == 2.0 and s2.observer.n_states == 4
+        assert sc.replace(**{{"guidance.gain": 3.0}}).guidance.gain == 3.0
+        for bad, want in (({{"guidance": {{"law": "nope"}}}}, "'toy_proportional'"),
+                          ({{"guidance": {{"law": "toy_proportional", "gain": -1}}}}, "guidance.gain: Input should be greater than 0"),
+                          ({{"guidance": {{"law": "toy_proportional", "gian": 1}}}}, "guidance.gian: unknown key; allowed keys: direction, radius, law, gain"),
+                          ({{"observer": {{"kind": "magic"}}}}, "'toy_biased'")):
+            try:
+                scenario_from_dict(bad)
+            except ConfigError as exc:
+                assert want in str(exc), (str(exc), want)
+            else:
+                raise AssertionError(bad)
+        for entry, want in ((guidance.LawKind(T.TOY_LAW, "other", "estimate", T.toy_control, ("z2",)), "kind 77 is taken"),
+                            (guidance.LawKind(5, "toy_proportional", "estimate", T.toy_control, ("z2",)), "name 'toy_proportional' is registered"),
+                            (guidance.LawKind(6, "reads_truth", "estimate", T.toy_control, ("xt",)), "must be distinct names from"),
+                            (guidance.LawKind(7, "bad_reads", "both", T.toy_control, ("z2",)), "reads must be")):
+            try:
+                guidance.register(entry)
+            except ValueError as exc:
+                assert want in str(exc), (str(exc), want)
+            else:
+                raise AssertionError(entry)
+        try:
+            observers.register(observers.ObserverKind(T.TOY_OBSERVER, "x", 4, T.toy_rates))
+        except ValueError as exc:
+            assert "kind 78 is taken" in str(exc)
+        else:
+            raise AssertionError("duplicate observer kind")
+        print("ok")
+    """)
+    child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert child.returncode == 0 and child.stdout.strip() == "ok", child.stderr[-3000:]
+
+
+CACHE_CHILD = textwrap.dedent("""
+    import sys
+    import numpy as np
+    sys.path.insert(0, {where!r})
+    import toy_law_module
+    from loiter import engine
+    from loiter.guidance.base import base_params
+    width = engine.state_width(0)
+    y = np.zeros(width); y[engine.IX], y[engine.IC] = 2.0, 1.0
+    dy = np.zeros(width)
+    lp = base_params(1.0, 2.0); lp[4] = 0.25
+    u = engine.derivative(0.0, y, dy, 0.0, True, 0.0, 0.0, np.array([2.0, 0.0, np.inf, 0.0]), 0, np.zeros(131),
+                          np.zeros(4), 0, np.zeros(16), 76, lp, (0.0,) * width)[0]
+    print(repr(float(u)))
+""")
+
+TOY_LAW_MODULE = """
+import numba
+from pydantic import Field
+from typing import Literal
+from loiter import guidance
+
+@numba.njit
+def control(p, z2):
+    return {maths}
+
+guidance.register(guidance.LawKind(76, "cache_toy", "estimate", control, ("z2",)))
+"""
+
+
+def test_two_registrations_with_different_maths_do_not_share_machine_code(tmp_path):
+    """The same module file, registering kind 76, rewritten between two processes that share one
+    cache directory: the second must run its own maths, not the first's machine code from disk (the
+    engine's right-hand side is cached on the package's sources, which did not change). A third
+    process with the first maths again gets its own answer too."""
+    env = {**os.environ, "LOITER_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("NUMBA_CACHE_DIR", None)
+    module = tmp_path / "toy_law_module.py"
+
+    def run(maths):
+        module.write_text(TOY_LAW_MODULE.format(maths=maths))
+        out = subprocess.run([sys.executable, "-c", CACHE_CHILD.format(where=str(tmp_path))], env=env,
+                             capture_output=True, text=True, timeout=1200)
+        assert out.returncode == 0, out.stderr[-3000:]
+        return float(out.stdout.strip().splitlines()[-1])
+
+    # at x~ = 2 (the drone 2 R ahead of the target, heading along +x), p[4] = 0.25
+    assert run("p[4] * z2") == 0.5
+    assert run("-3.0 * p[4] * z2") == -1.5
+    assert run("p[4] * z2") == 0.5
+    cached = list((tmp_path / "cache").rglob("*.nbi"))
+    assert cached  # the engine's kernels were cached on disk, under the components' key
+    assert len({p.parent.parent for p in cached if "components-" in str(p)}) >= 1
