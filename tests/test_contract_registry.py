@@ -42,9 +42,17 @@ def test_every_target_kind_packs_its_kind_and_target_state_serves_it():
     for entry in targets.TARGETS:
         kind, p = configs[entry.name].pack(NORM)
         assert kind == entry.kind and isinstance(configs[entry.name], entry.config)
-        assert np.all(np.isfinite(entry.function(kind, p, 1.5)))
+        got = entry.function(p, 1.5)
+        assert np.all(np.isfinite(got))
+        assert targets.target_state(kind, p, 1.5) == got  # the plain dispatch
+        assert _compiled_target_state(kind, p, 1.5) == got  # the generated one
     assert [e.name for e in sensor.SENSORS] == list(sensor.KINDS)
     assert len(wind.WIND_MODELS) == 1 and len(vehicle.VEHICLE_MODELS) == 1
+
+
+@numba.njit
+def _compiled_target_state(kind, p, t):
+    return targets.target_state(kind, p, t)
 
 
 def test_a_registry_refuses_a_kind_or_a_name_taken_and_a_closed_one_refuses_outsiders():
@@ -56,11 +64,13 @@ def test_a_registry_refuses_a_kind_or_a_name_taken_and_a_closed_one_refuses_outs
         targets.TARGETS.add(ComponentKind(9, "spiral", targets.CircleTarget, targets.target_state))
 
     @numba.njit
-    def state(kind, p, t):
+    def state(p, t):
         return 0.0, 0.0, 0.0, 0.0
 
-    with pytest.raises(RuntimeError, match="target kinds are fixed \\(target_state dispatches over them by hand\\)"):
-        targets.TARGETS.add(ComponentKind(9, "spiral", None, state))
+    with pytest.raises(RuntimeError, match="wind model kinds are fixed \\(the engine has one wind model\\)"):
+        wind.WIND_MODELS.add(ComponentKind(9, "gusts", None, state))
+    with pytest.raises(ValueError, match="function must be a compiled state"):
+        targets.register(ComponentKind(9, "spiral", None, None))
     with pytest.raises(ValueError, match="guidance law kind 1 is taken by 'smooth'"):
         guidance.register(guidance.LawKind(1, "x", "estimate", guidance.smooth.control, ("z2",)))
     with pytest.raises(ValueError, match="observer name 'ekf' is registered already"):

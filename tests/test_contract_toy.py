@@ -1,11 +1,12 @@
-"""A guidance law and an observer added from outside the package, through the public contract only
-(``loiter.guidance.register`` / ``LawKind``, ``loiter.observers.register`` / ``ObserverKind``): no
-other file is edited.
+"""A guidance law, an observer and a target added from outside the package, through the public
+contract only (``loiter.guidance.register`` / ``LawKind``, ``loiter.observers.register`` /
+``ObserverKind``, ``loiter.targets.register`` / ``ComponentKind``): no other file is edited.
 
 * the toy law: a proportional law on the estimate's ``ẑ2 = x~``, ``u = σ sat(1 + k ẑ2, umax)``
   (with ``V = x̄² + ȳ²`` of docs/theory.md §4, ``V' = 2 x̄ (1 - u) = -2k x̄²`` where unsaturated);
 * the toy observer: the paper's observer, eq. (8), with one extra decoupled state ``q' = -a q``, a
-  decaying bias on its output ``ẑ2`` (so the fourth state is seen by the law and in the recording).
+  decaying bias on its output ``ẑ2`` (so the fourth state is seen by the law and in the recording);
+* the toy target: a slow weave, ``(x0 + vx t, y0 + a sin(ω t))``.
 
 The components are registered in a child process (:func:`register_toys`): a registration keys
 the compiled-kernel cache of the process that makes it, and the suite's own processes keep theirs.
@@ -34,7 +35,7 @@ from loiter import guidance, observers
 
 HERE = Path(__file__).resolve().parent
 
-TOY_LAW, TOY_OBSERVER = 77, 78
+TOY_LAW, TOY_OBSERVER, TOY_TARGET = 77, 78, 75
 
 
 # --- the toy law -----------------------------------------------------------------------------
@@ -101,8 +102,38 @@ def toy_stiffness(p, e, u, t):
     return max(p[0], abs(u), p[1]) + 2.0
 
 
+# --- the toy target --------------------------------------------------------------------------
+
+class ToyWeavingTarget(BaseModel):
+    """``(vx t, amplitude sin(omega t))`` from the origin [m, m/s, rad/s]."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    kind: Literal["toy_weave"] = "toy_weave"
+    vx: float = 0.05
+    amplitude: float = 0.5
+    omega: float = 0.1
+
+    def pack(self, norm):
+        from loiter import targets
+
+        p = np.zeros(targets.N_PARAMS)
+        p[0], p[1], p[2] = self.vx / norm.speed, self.amplitude / norm.length, self.omega * norm.time
+        return TOY_TARGET, p
+
+    def speed(self):
+        return float(np.hypot(self.vx, self.amplitude * self.omega))
+
+
+@numba.njit
+def toy_target_state(p, t):
+    return p[0] * t, p[1] * np.sin(p[2] * t), p[0], p[1] * p[2] * np.cos(p[2] * t)
+
+
 def register_toys():
-    """Register the toy law and observer (what a user's module does when it is imported)."""
+    """Register the toy law, observer and target (what a user's module does when it is imported)."""
+    from loiter import targets
+
+    targets.register(targets.ComponentKind(TOY_TARGET, "toy_weave", ToyWeavingTarget, toy_target_state))
     guidance.register(guidance.LawKind(TOY_LAW, "toy_proportional", "estimate", toy_control, ("z2",),
                                        config=ToyProportionalLaw))
     observers.register(observers.ObserverKind(TOY_OBSERVER, "toy_biased", 4, toy_rates, toy_estimate,
@@ -150,6 +181,9 @@ CHILD = textwrap.dedent("""
     sc = scenario_from_dict(tomllib.loads(T.SCENARIO_TOML))
     ds = simulate(sc)
     half = simulate(sc.replace(**{{"run.dt": "0.01 s", "run.stride": 50}}))  # the same recording times
+    weave = sc.replace(target={{"kind": "toy_weave"}})
+    wv = simulate(weave)
+    wv_half = simulate(weave.replace(**{{"run.dt": "0.01 s", "run.stride": 50}}))
     pre = Prepared(sc)
     n = pre.y0.shape[0]
     rec = np.full((n, pre.n_steps // pre.stride + 1, engine.N_REC), np.nan)
@@ -165,18 +199,23 @@ CHILD = textwrap.dedent("""
     np.savez({out!r}, t=ds.time.values, x=ds.x.values, y=ds.y.values, theta=ds.theta.values,
              zhat=ds.zhat.values, status=ds.status.values, x_half=half.x.values, y_half=half.y.values,
              theta_half=half.theta.values, zhat_half=half.zhat.values, fixed=rec, fixed_status=status,
+             w_x=wv.x.values, w_y=wv.y.values, w_theta=wv.theta.values, w_zhat=wv.zhat.values,
+             w_x_half=wv_half.x.values, w_y_half=wv_half.y.values, w_theta_half=wv_half.theta.values,
+             w_zhat_half=wv_half.zhat.values, w_tx=wv.target_x.values, w_ty=wv.target_y.values,
              R=float(ds.attrs["loiter_radius_m"]), T=float(ds.attrs["time_scale_s"]))
     print(json.dumps({{"again": again}}))
 """)
 
 
-def reference(y0, t_eval, alpha=3.0, decay=0.5, gain=1.5, umax=2.0):
-    """The same closed loop (normalised, fixed target at the origin, exact squared range) by SciPy:
-    the world-frame kinematics (paper eq. 1), the toy observer and the toy law."""
+def reference(y0, t_eval, alpha=3.0, decay=0.5, gain=1.5, umax=2.0, target=lambda t: (0.0, 0.0)):
+    """The same closed loop (normalised, exact squared range; ``target(t)``: its position, by default
+    fixed at the origin) by SciPy: the world-frame kinematics (paper eq. 1), the toy observer and
+    the toy law."""
     def f(t, y):
         x, yy, th, e1, e2, e3, q = y
         u = min(max(1.0 + gain * (e2 + q), -umax), umax)
-        innov = e1 - (x * x + yy * yy)
+        xT, yT = target(t)
+        innov = e1 - ((x - xT) ** 2 + (yy - yT) ** 2)
         return [np.cos(th), np.sin(th), u, 2.0 * e2 - alpha * innov, u * e3 + 1.0 - 2.0 * innov, -u * e2,
                 -decay * q]
 
@@ -220,6 +259,31 @@ def test_the_toy_pair_flies_the_equations_an_independent_integration_gives(flown
         assert abs(np.hypot(ref[0][-1], ref[1][-1]) - 1.0) < 1e-3
         assert abs(ref[6][-1]) < 1e-10
     assert max(errors[""]) < 1e-5, errors
+    assert all(h < f / 2 for f, h in zip(errors[""], errors["_half"])), errors
+
+
+def test_the_toy_target_is_flown_as_registered(flown):
+    """The toy law and observer over the toy target: the recorded target path is the toy's formula,
+    and the loop matches SciPy's with the same target motion (the error falling with the step)."""
+    d, _ = flown
+    R, T = d["R"], d["T"]
+    t = d["t"]
+    np.testing.assert_allclose(d["w_tx"][0], 0.05 * t, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(d["w_ty"][0], 0.5 * np.sin(0.1 * t), rtol=1e-12, atol=1e-12)
+    vx, a, om = 0.05 / (R / T), 0.5 / R, 0.1 * T  # normalised: speed R/T, length R, time T
+    tn = t / T
+    errors = {"": [], "_half": []}
+    for run, (pos, head) in enumerate((((3.0, -1.0), 20.0), ((-4.0, 5.0), -110.0))):
+        x0, y0, th0 = pos[0] / R, pos[1] / R, np.radians(head)
+        c, s = np.cos(th0), np.sin(th0)
+        ref = reference([x0, y0, th0, x0 * x0 + y0 * y0, c * x0 + s * y0, -s * x0 + c * y0, 0.4], tn,
+                        target=lambda tt: (vx * tt, a * np.sin(om * tt)))
+        for tag in errors:
+            got = [d["w_x" + tag][run] / R, d["w_y" + tag][run] / R, d["w_theta" + tag][run],
+                   d["w_zhat" + tag][run, :, 0], d["w_zhat" + tag][run, :, 1], d["w_zhat" + tag][run, :, 2]]
+            want = [ref[0], ref[1], ref[2], ref[3], ref[4] + ref[6], ref[5]]
+            errors[tag].append(max(float(np.max(np.abs(g - w))) for g, w in zip(got, want)))
+    assert max(errors[""]) < 1e-4, errors
     assert all(h < f / 2 for f, h in zip(errors[""], errors["_half"])), errors
 
 

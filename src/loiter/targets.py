@@ -6,12 +6,16 @@ measured range, as an unmodelled disturbance whose effect on the loiter is what 
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Literal
 
 import numpy as np
 from pydantic import Field, field_validator
 
+from numba.extending import overload
+
+from . import _jit
 from ._config import Angle, Frozen, Length, Speed, Vector2, Velocity2
 from ._jit import jit
 from ._registry import ComponentKind, Registry, config_field
@@ -111,19 +115,34 @@ class CircleTarget(Frozen):
         return abs(self.speed_)
 
 
-@jit(inline="always")
-def target_state(kind, p, t):
-    """Target position and velocity ``(x, y, vx, vy)`` at normalised time ``t``."""
-    if kind == FIXED:
-        return p[0], p[1], 0.0, 0.0
-    if kind == CONSTANT_VELOCITY:
-        return p[0] + p[2] * t, p[1] + p[3] * t, p[2], p[3]
-    if kind == CIRCLE:
-        w = p[3] / p[2]
-        ang = p[4] + w * t
-        c, s = math.cos(ang), math.sin(ang)
-        return p[0] + p[2] * c, p[1] + p[2] * s, -p[3] * s, p[3] * c
-    # waypoints
+# --- each kind's motion: compiled ``state(p, t) -> (x, y, vx, vy)`` of its packed row and the time --
+
+@jit
+def fixed_state(p, t):
+    """A fixed target: its position, at rest."""
+    return p[0], p[1], 0.0, 0.0
+
+
+@jit
+def constant_velocity_state(p, t):
+    """Straight and level: ``position + velocity t``."""
+    return p[0] + p[2] * t, p[1] + p[3] * t, p[2], p[3]
+
+
+@jit
+def circle_state(p, t):
+    """On a circle of radius ``p[2]`` about ``(p[0], p[1])`` at speed ``p[3]`` (signed: CCW > 0),
+    from the angle ``p[4]``."""
+    w = p[3] / p[2]
+    ang = p[4] + w * t
+    c, s = math.cos(ang), math.sin(ang)
+    return p[0] + p[2] * c, p[1] + p[2] * s, -p[3] * s, p[3] * c
+
+
+@jit
+def waypoints_state(p, t):
+    """Along the polyline of ``p[0]`` waypoints at speed ``p[1]``, closed if ``p[2]`` > 0.5 (then
+    round and round), else stopping at the last waypoint."""
     n = int(p[0])
     speed = p[1]
     loop = p[2] > 0.5
@@ -149,14 +168,58 @@ def target_state(kind, p, t):
     return p[3], p[4], 0.0, 0.0
 
 
-#: the target kinds: one contract each (kind, name, config with ``pack(norm) -> (kind, p)``, and
-#: :func:`target_state`, the compiled function that serves them all)
-TARGETS: Registry[ComponentKind] = Registry("target", tag="kind", functions=("function",),
-                                            closed="target_state dispatches over them by hand")
-TARGETS.add(ComponentKind(FIXED, "fixed", FixedTarget, target_state))
-TARGETS.add(ComponentKind(CONSTANT_VELOCITY, "constant_velocity", ConstantVelocityTarget, target_state))
-TARGETS.add(ComponentKind(WAYPOINTS, "waypoints", WaypointTarget, target_state))
-TARGETS.add(ComponentKind(CIRCLE, "circle", CircleTarget, target_state))
+# --- the contract, the registry and the engine's dispatch generated from it -----------------------
+
+#: the target kinds: a contract each (``kind``, ``name``, its config class with
+#: ``pack(norm) -> (kind, p)``, a row of :data:`N_PARAMS` numbers, and ``function``: its compiled
+#: ``state(p, t) -> (x, y, vx, vy)``, normalised). A kind registered from outside the package with
+#: :func:`register` is flown like a built-in one (docs/theory.md §12).
+TARGETS: Registry[ComponentKind] = Registry("target", tag="kind", functions=("function",))
+_GENERATED = False  # set once a compiled dispatch was generated
+TARGETS.freeze_when(lambda: _GENERATED or _jit.engine_compiled())
+
+
+def register(entry: ComponentKind) -> ComponentKind:
+    """Add a target kind to the engine's dispatch and to the scenario's ``[target]`` section (a
+    ``ValueError`` for a kind or name taken; a ``RuntimeError`` once the dispatch was compiled)."""
+    if not callable(entry.function):
+        raise ValueError(f"target {entry.name!r}: function must be a compiled state(p, t) -> (x, y, vx, vy)")
+    return TARGETS.add(entry)
+
+
+register(ComponentKind(FIXED, "fixed", FixedTarget, fixed_state))
+register(ComponentKind(CONSTANT_VELOCITY, "constant_velocity", ConstantVelocityTarget, constant_velocity_state))
+register(ComponentKind(WAYPOINTS, "waypoints", WaypointTarget, waypoints_state))
+register(ComponentKind(CIRCLE, "circle", CircleTarget, circle_state))
+
+
+def target_state(kind, p, t):
+    """Target position and velocity ``(x, y, vx, vy)`` at normalised time ``t`` (NaN for an
+    unknown kind); compiled, a dispatch generated over the registered kinds."""
+    entry = TARGETS.get(int(kind))
+    if entry is None:
+        return math.nan, math.nan, math.nan, math.nan
+    return entry.function(p, t)
+
+
+@functools.lru_cache(maxsize=None)
+def _dispatch(kinds: tuple[int, ...]):
+    global _GENERATED
+    _GENERATED = True
+    ns: dict = {"nan": math.nan}
+    lines = ["def target_state(kind, p, t):"]
+    for k in kinds:
+        ns[f"state_{k}"] = TARGETS.get(k).function
+        lines.append(f"    if kind == {k}:\n        return state_{k}(p, t)")
+    lines.append("    return nan, nan, nan, nan")
+    exec(compile("\n".join(lines) + "\n", "<loiter.targets.target_state>", "exec"), ns)
+    return ns["target_state"]
+
+
+@overload(target_state, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
+def _target_state(kind, p, t):
+    return _dispatch(tuple(e.kind for e in TARGETS.entries()))
+
 
 #: the ``[target]`` section: the config of a registered target kind, chosen by its ``kind`` string
 Target = config_field(TARGETS)
