@@ -24,6 +24,14 @@ CASES = {
     "tangent-kalman_like-lag": {"guidance": {"law": "tangent", "radius": 200.0},
                                 "observer": {"kind": "kalman_like"},
                                 "vehicle.turn_time_constant": 1.0},
+    # the moving-target observer (docs/theory.md §9; both lifts, the body frame's continuous form the
+    # engine flies): the law flown relative to the estimated target, with the approach weave
+    "fast-moving_target-cv": {"guidance": {"law": "fast", "radius": 200.0},
+                              "observer": {"kind": "moving_target"},
+                              "target": {"kind": "constant_velocity", "velocity": [4.0, 2.0]}},
+    "tangent-moving_target-ca": {"guidance": {"law": "tangent", "radius": 200.0},
+                                 "observer": {"kind": "moving_target", "target_model": "constant_acceleration"},
+                                 "target": {"kind": "constant_velocity", "velocity": [-3.0, 0.0]}},
 }
 
 
@@ -178,6 +186,8 @@ def test_a_measured_turn_rate_is_the_observers_input():
     ({"observer": {"kind": "state_feedback"}}, "observer.kind = 'state_feedback'"),
     ({"estimate": {"mode": "truth"}}, "estimate.mode = 'truth'"),
     ({"sensor.rate": 0.0, "sensor.kind": "squared_range"}, "sensor.rate"),
+    ({"observer": {"kind": "moving_target", "frame": "world"}}, "observer.frame"),
+    ({"observer": {"kind": "moving_target", "form": "continuous_discrete"}}, "observer.form"),
 ])
 def test_refuses_what_it_cannot_run_in_one_line(over, words):
     sc = Scenario().replace(**{**BASE, **over})
