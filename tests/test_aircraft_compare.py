@@ -14,6 +14,7 @@ from click.testing import CliRunner
 
 from loiter import ConfigError, simulate
 from loiter.aircraft import compare as c6
+from loiter.aircraft import compare_runs
 from loiter.aircraft.flight import flights_dataset, fly
 from loiter.cli import main
 
@@ -114,7 +115,7 @@ def test_a_rerun_into_the_same_folder_flies_nothing_and_gives_the_same_dataset(t
     def boom(job):
         raise AssertionError(f"flew {job[:3]} again")
 
-    monkeypatch.setattr(c6, "_job", boom)
+    monkeypatch.setattr(compare_runs, "_job", boom)  # the pool runs compare_runs._job
     again = c6.compare_6dof(suite, workers=1, out_dir=out)
     for name in ("steady_mean_error", "status", "track_x", "summary_failed"):
         assert np.array_equal(again[name].values, ds[name].values, equal_nan=True), name
@@ -144,6 +145,23 @@ def test_the_renderers_give_a_table_per_scenario_and_a_figure(tiny, tmp_path):
     assert [p.name for p in paths] == ["compare-6dof.nc", "compare-6dof.csv", "compare-6dof.md", "compare-6dof.png"]
     assert all(p.stat().st_size > 0 for p in paths)
     assert len(c6.to_dataframe(ds)) == 4
+
+
+def test_the_products_typed_result_is_the_datasets_summary(tiny):
+    """What the report renders (loiter.products.aircraft.SixDofNumbers) is the dataset's per-cell
+    summary, cell by cell."""
+    from loiter.products.aircraft import six_dof_numbers
+
+    _, _, ds = tiny
+    n = six_dof_numbers(ds)
+    assert (n.law, n.observer, n.aircraft, n.starts_per_cell) == (["fast", "tangent"], ["luenberger", "differentiator"],
+                                                                   "J3Cub", 2)
+    for k in range(2):
+        assert n.dubins_error_m[k] == float(ds.summary_steady_mean_error.values[k, 0])
+        assert n.aircraft_error_m[k] == float(ds.summary_steady_mean_error.values[k, 1])
+        assert n.aircraft_failed[k] == float(ds.summary_failed.values[k, 1])
+        assert n.error_ratio[k] == pytest.approx(n.aircraft_error_m[k] / n.dubins_error_m[k], rel=1e-12)
+    assert n.rows()[1][:3] == ["calm", "tangent", "differentiator"]
 
 
 def test_the_cli_flies_a_6dof_suite_resumes_into_its_folder_and_refuses_a_mismatch(tiny, tmp_path):
@@ -183,7 +201,10 @@ def test_the_shipped_suite_builds_its_cells_on_the_brief_s_case():
         assert (law, "differentiator") in pairs
     for law in ("smooth", "fast", "sliding_mode", "tangent", "pd_like"):
         assert (law, "kalman_like") in pairs and (law, "ekf") in pairs
-    assert len(cells) == 2 * 18
+    assert ("fast", "moving_target") in pairs and ("tangent", "moving_target") in pairs
+    mt = next(c["sc"] for c in cells if c["observer"] == "moving_target")
+    assert mt.observer.kind == "moving_target" and mt.observer.frame == "body" and mt.observer.form == "continuous"
+    assert len(cells) == 2 * 20
     wind = [c["sc"] for c in cells if c["scenario"] == "wind-turbulence"]
     sc = wind[0]
     assert sc.vehicle.aircraft == "J3Cub" and sc.sensor.rate == 10.0 and sc.sensor.noise_std == 2.0

@@ -106,8 +106,9 @@ def test_every_step_recorded_with_command_params_time_outputs(run):
         for rel in s["outputs"]:
             assert (out / rel).is_file(), rel
     ok = {s["name"] for s in m["steps"] if s["status"] == "ok"}
-    assert ok == set(STEP_NAMES) - {"compare"}
-    assert m["failed_steps"] == [] and m["skipped_steps"] == ["compare"]
+    # compare: its module is "not installed" here; compare_6dof: full reproduce only (JSBSim flights)
+    assert ok == set(STEP_NAMES) - {"compare", "compare_6dof"}
+    assert m["failed_steps"] == [] and m["skipped_steps"] == ["compare", "compare_6dof"]
     # progress: a start and an end line per step
     assert sum("running" in ln for ln in lines) == len(STEP_NAMES)
 

@@ -44,13 +44,13 @@ def command(suite_path, quick, vehicle, workers, no_progress, out, force):
     six_dof = vehicle == "jsbsim" or (suite_path is not None and vehicle is None and _is_6dof(suite_path))
     if six_dof:
         from ..aircraft import compare as c6
+        from ..products.aircraft import compare_6dof
 
         guard = OutDir(out, force=force, resume_marker=c6.MANIFEST)
         path = c6.default_suite_path() if suite_path is None else suite_path
         with guard:
-            ds = c6.compare_6dof(path, quick=quick, workers=workers, out_dir=out,
-                                 progress=show_progress() and not no_progress)
-            written = c6.write_outputs(ds, out)
+            ds, written = compare_6dof(path, out, quick=quick, workers=workers,
+                                       progress=show_progress() and not no_progress)
         click.echo(c6.render_markdown(ds))
         wrote(*written)
         click.echo(f"{ds.sizes['cell']} cells x {ds.sizes['run']} starts x 2 models in {ds.attrs['runtime_s']:.1f} s "

@@ -19,6 +19,7 @@ A product module holds
 from __future__ import annotations
 
 from ._base import Claim, Context, Numbers, Product, Section, Step, StepSkipped
+from .aircraft import SixDofProduct
 from .basin import BasinProduct
 from .disturbance import DisturbanceProduct
 from .flights import FlightsProduct
@@ -27,8 +28,8 @@ from .synthesis import SynthesisProduct
 from .tables import CompareProduct, LawsProduct
 
 __all__ = ["PRODUCTS", "BasinProduct", "Claim", "CompareProduct", "Context", "DisturbanceProduct", "FlightsProduct",
-           "LawsProduct", "LinearisationProduct", "Numbers", "Product", "Section", "Step", "StepSkipped",
-           "SynthesisProduct", "steps"]
+           "LawsProduct", "LinearisationProduct", "Numbers", "Product", "Section", "SixDofProduct", "Step",
+           "StepSkipped", "SynthesisProduct", "steps"]
 
 #: every product, in the order its steps run (a step may need an earlier step's files)
 PRODUCTS: tuple[type[Product], ...] = (
@@ -39,6 +40,7 @@ PRODUCTS: tuple[type[Product], ...] = (
     DisturbanceProduct,
     LawsProduct,
     CompareProduct,
+    SixDofProduct,
 )
 
 
