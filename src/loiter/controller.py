@@ -145,6 +145,7 @@ class Controller:
         self._setup(scenario)
         self._y = np.zeros(engine.state_width(scenario.observer.n_states))
         self._y[engine.IC] = 1.0
+        self._zeros = (0.0,) * self._y.size  # the state width as the compiled functions take it
         self._t = math.nan       # last update [s]
         self._base = 0.0         # integration times are base + k dt (normalised), as in the engine
         self._k = 0
@@ -158,6 +159,8 @@ class Controller:
         law = sc.guidance
         self.scenario = sc
         self.norm = norm = sc.normalisation()
+        # the scales as plain floats (the same values the properties compute, read at every update)
+        self._L, self._T, self._rate, self._v = norm.length, norm.time, norm.rate, norm.speed
         self._veh = sc.vehicle.pack(norm)
         self._lk, self._lp = law.pack(norm, float(self._veh[0]))
         if self._lk in TRUTH_LAWS:
@@ -201,7 +204,6 @@ class Controller:
             if not math.isfinite(turn_rate_measured):
                 raise ConfigError("controller.update: turn_rate_measured must be finite (rad/s) or None "
                                   f"(got {turn_rate_measured!r})")
-        norm = self.norm
         if self._initialised:
             if t < self._t:
                 raise ConfigError(f"controller.update: t must not decrease (got {t:g} s after {self._t:g} s)")
@@ -218,7 +220,7 @@ class Controller:
             return Command(t, 0.0, 0.0, False, 0.0, (math.nan, math.nan, math.nan), valid=False)
         self._t = t
         if turn_rate_measured is not None:
-            self._w_meas = turn_rate_measured / norm.rate
+            self._w_meas = turn_rate_measured / self._rate
             self._y[engine.IW] = self._w_meas
         else:
             self._w_meas = None
@@ -272,7 +274,7 @@ class Controller:
     # --- internals -------------------------------------------------------------------------------
     def _measured(self, range_m: float) -> float:
         """The sensor's measured quantity, normalised, for a range in metres."""
-        r = range_m / self.norm.length
+        r = range_m / self._L
         return r * r if self.scenario.sensor.kind == "squared_range" else r
 
     def _start(self, t: float, s: float) -> None:
@@ -299,7 +301,7 @@ class Controller:
         n = round(elapsed / dt_s)
         if abs(elapsed - n * dt_s) > 1e-9 * max(dt_s, abs(t)):
             n = math.floor(elapsed / dt_s)
-        rem = (elapsed - n * dt_s) / self.norm.time
+        rem = (elapsed - n * dt_s) / self._T
         if rem < 1e-12 * self._dt:
             rem = 0.0
         veh = self._veh if self._w_meas is None else self._veh_meas
@@ -307,15 +309,10 @@ class Controller:
             _advance(self._y, self._base, self._k, n, self._dt, rem, self._s_held, veh, self._tk, self._tp,
                      self._wind, self._ek, self._ep, self._lk, self._lp, self._zeros)
         if rem > 0.0:  # off the grid of whole steps: start a new one at t
-            self._base = t / self.norm.time
+            self._base = t / self._T
             self._k = 0
         else:
             self._k += n
-
-    @property
-    def _zeros(self) -> tuple:
-        """The state width as the compiled functions take it (a tuple of zeros)."""
-        return (0.0,) * self._y.size
 
     def _tn(self) -> float:
         return self._base + self._k * self._dt
@@ -341,9 +338,9 @@ class Controller:
                                  self._ep, self._lk, self._lp, self._tn(), self._zeros)
         umax = float(self._veh[0])
         w = min(max(float(u), -umax), umax)
-        rate, L = self.norm.rate, self.norm.length
+        rate, L = self._rate, self._L
         turn = w * rate
-        return Command(t=t, turn_rate=turn, bank=math.atan(self.norm.speed * turn / G0),
+        return Command(t=t, turn_rate=turn, bank=math.atan(self._v * turn / G0),
                        saturated=bool(abs(u) >= umax), turn_rate_law=float(u) * rate,
                        estimate=(float(z1) * L * L, float(z2) * L, float(z3) * L))
 
