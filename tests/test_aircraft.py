@@ -194,3 +194,31 @@ def test_the_range_is_taken_from_the_true_position_of_the_aircraft_and_a_moving_
         h = ds["altitude"].values[0] / R
         assert np.allclose(ds.s.values[0], rho2 + h**2 - (150.0 / R) ** 2, rtol=1e-12)
         assert not np.allclose(ds.s.values[0], rho2, rtol=1e-9)
+
+
+@pytest.mark.slow
+def test_the_moving_target_observer_estimates_the_steady_wind_not_the_turbulence():
+    """docs/aircraft.md, "The moving-target observer on the aircraft" (python -m
+    loiter.aircraft.compare --moving-target): the first two starts of the 6-DOF suite's wind cell,
+    fast law. Behind the moving-target observer: 0.18/0.21 m on the Dubins model, 2.9 m on the J3Cub
+    in the steady 5 m/s wind (5 % of R = 15 m held), 16.6/19.8 m in light turbulence, 1.85/1.89 m in
+    calm air; behind the paper's observer 96-109 m in either wind. The gusts: the airspeed strays by
+    up to 3.7 m/s in turbulence, 0.08 m/s in the steady wind."""
+    from loiter.aircraft.compare import moving_target_wind
+
+    d = moving_target_wind()
+    mt, lu = d["moving_target"], d["luenberger"]
+    err = lambda row, model: row[model]["steady_mean_error_m"]
+    assert err(mt["wind-turbulence"], "dubins") == pytest.approx([0.182, 0.205], abs=0.02)
+    assert err(mt["steady-wind"], "dubins") == err(mt["wind-turbulence"], "dubins")  # no turbulence there
+    assert err(mt["calm"], "dubins") == pytest.approx([0.182, 0.224], abs=0.02)
+    assert err(mt["steady-wind"], "jsbsim") == pytest.approx([2.89, 2.90], abs=0.15)
+    assert max(err(mt["steady-wind"], "jsbsim")) < 0.05 * 300.0
+    assert err(mt["wind-turbulence"], "jsbsim") == pytest.approx([19.8, 16.6], rel=0.05)
+    assert err(mt["calm"], "jsbsim") == pytest.approx([1.85, 1.89], abs=0.1)
+    assert err(lu["wind-turbulence"], "jsbsim") == pytest.approx([96.0, 109.1], rel=0.05)
+    assert err(lu["steady-wind"], "jsbsim") == pytest.approx([97.1, 106.5], rel=0.05)
+    assert err(lu["calm"], "jsbsim") == pytest.approx([1.84, 1.83], abs=0.1)
+    gust = mt["wind-turbulence"]["jsbsim"]["airspeed_error_max_m_s"]
+    assert max(gust) == pytest.approx(3.66, abs=0.2)
+    assert max(mt["steady-wind"]["jsbsim"]["airspeed_error_max_m_s"]) < 0.1

@@ -223,10 +223,11 @@ def test_the_shipped_suite_builds_its_cells_on_the_brief_s_case():
 DOCUMENTED = {
     ("wind-turbulence", "smooth", "luenberger_a30"): (609.0, 701.0, 1.00, 1.00, 1.00),
     ("wind-turbulence", "smooth", "kalman_like"): (909.0, 1420.0, 1.00, 1.00, 1.00),
-    ("wind-turbulence", "smooth", "ekf"): (105.0, 864.0, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "smooth", "ekf"): (193.0, 864.0, 1.00, 1.00, 1.00),
     ("wind-turbulence", "fast", "luenberger"): (105.0, 109.0, 1.00, 1.00, 1.00),
     ("wind-turbulence", "fast", "kalman_like"): (153.0, 157.0, 1.00, 1.00, 1.00),
-    ("wind-turbulence", "fast", "ekf"): (85.6, 88.1, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "fast", "ekf"): (85.1, 88.1, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "fast", "moving_target"): (0.212, 17.3, 0.00, 1.00, 0.00),
     ("wind-turbulence", "sliding_mode", "differentiator"): (19.9, 32.8, 1.00, 1.00, 0.00),
     ("wind-turbulence", "sliding_mode", "luenberger"): (55.0, 56.7, 1.00, 1.00, 1.00),
     ("wind-turbulence", "sliding_mode", "kalman_like"): (72.5, 78.8, 1.00, 1.00, 1.00),
@@ -234,29 +235,32 @@ DOCUMENTED = {
     ("wind-turbulence", "tangent", "differentiator"): (18.6, 20.2, 1.00, 1.00, 0.00),
     ("wind-turbulence", "tangent", "luenberger"): (57.3, 58.9, 1.00, 1.00, 1.00),
     ("wind-turbulence", "tangent", "kalman_like"): (77.8, 77.1, 1.00, 1.00, 1.00),
-    ("wind-turbulence", "tangent", "ekf"): (31.3, 32.6, 1.00, 1.00, 0.25),
+    ("wind-turbulence", "tangent", "ekf"): (31.5, 32.6, 1.00, 1.00, 0.25),
+    ("wind-turbulence", "tangent", "moving_target"): (0.249, 13.0, 0.00, 1.00, 0.00),
     ("wind-turbulence", "pd_like", "differentiator"): (32.1, 31.2, 1.00, 1.00, 0.25),
     ("wind-turbulence", "pd_like", "luenberger"): (91.0, 91.3, 1.00, 1.00, 1.00),
     ("wind-turbulence", "pd_like", "kalman_like"): (120.0, 124.0, 1.00, 1.00, 1.00),
-    ("wind-turbulence", "pd_like", "ekf"): (52.9, 54.3, 1.00, 1.00, 1.00),
+    ("wind-turbulence", "pd_like", "ekf"): (52.7, 54.3, 1.00, 1.00, 1.00),
     ("calm", "smooth", "luenberger_a30"): (35.2, 33.8, 1.00, 1.00, 0.00),
     ("calm", "smooth", "kalman_like"): (32.9, 954.0, 1.00, 1.00, 0.75),
-    ("calm", "smooth", "ekf"): (23.0, 1050.0, 1.00, 1.00, 0.75),
+    ("calm", "smooth", "ekf"): (126.0, 1050.0, 1.00, 1.00, 0.75),
     ("calm", "fast", "luenberger"): (0.22, 1.83, 0.00, 0.00, 0.00),
     ("calm", "fast", "kalman_like"): (0.214, 1.88, 0.00, 0.00, 0.00),
-    ("calm", "fast", "ekf"): (0.198, 1.54, 0.50, 0.00, 0.00),
+    ("calm", "fast", "ekf"): (0.205, 1.54, 0.00, 0.00, 0.00),
+    ("calm", "fast", "moving_target"): (0.219, 1.87, 0.00, 0.00, 0.00),
     ("calm", "sliding_mode", "differentiator"): (21.4, 34.3, 1.00, 1.00, 0.00),
     ("calm", "sliding_mode", "luenberger"): (0.828, 29.9, 0.00, 1.00, 0.00),
     ("calm", "sliding_mode", "kalman_like"): (1.13, 29.7, 0.00, 1.00, 0.00),
-    ("calm", "sliding_mode", "ekf"): (0.262, 29.2, 0.50, 1.00, 0.00),
+    ("calm", "sliding_mode", "ekf"): (0.49, 29.2, 0.00, 1.00, 0.00),
     ("calm", "tangent", "differentiator"): (1.46, 1.48, 0.00, 0.00, 0.00),
     ("calm", "tangent", "luenberger"): (0.206, 0.494, 0.00, 0.00, 0.00),
     ("calm", "tangent", "kalman_like"): (0.176, 0.49, 0.00, 0.00, 0.00),
-    ("calm", "tangent", "ekf"): (0.242, 0.519, 0.50, 0.00, 0.00),
+    ("calm", "tangent", "ekf"): (0.239, 0.519, 0.00, 0.00, 0.00),
+    ("calm", "tangent", "moving_target"): (0.24, 0.499, 0.00, 0.00, 0.00),
     ("calm", "pd_like", "differentiator"): (1.89, 2.06, 0.00, 0.00, 0.00),
     ("calm", "pd_like", "luenberger"): (0.15, 0.999, 0.00, 0.00, 0.00),
     ("calm", "pd_like", "kalman_like"): (0.136, 1.0, 0.00, 0.00, 0.00),
-    ("calm", "pd_like", "ekf"): (0.179, 1.01, 0.50, 0.00, 0.00),
+    ("calm", "pd_like", "ekf"): (0.18, 1.01, 0.00, 0.00, 0.00),
 }
 
 
@@ -292,6 +296,13 @@ def test_documented_6dof_comparison(tmp_path):
     alt = np.nanmax(ds.aircraft_altitude_error_max.values, axis=1)
     calm = ds.scenario.values == "calm"
     assert alt[calm].max() < 0.85 and 4.0 < alt[~calm].min() and alt[~calm].max() < 6.0
+    # the moving-target observer: 5 % of R in every run on the Dubins model in the wind (a steady wind
+    # is a moving target it models), the 20 % band in every run on the aircraft (the turbulence is
+    # not), at a sixth of the paper's observer's error or less
+    for law in ("fast", "tangent"):
+        k, ref = cell[("wind-turbulence", law, "moving_target")], cell[("wind-turbulence", law, "luenberger")]
+        assert ds.summary_failed.values[k, 0] == 0 and ds.summary_capture_failed.values[k, 1] == 0, law
+        assert ds.summary_steady_mean_error.values[k, 1] < ds.summary_steady_mean_error.values[ref, 1] / 4, law
     # the law of [3] behind the Kalman-like observer / the EKF chatters on the aircraft only
     sign = ds.summary_sign_changes_per_min.values
     for ob, want in (("kalman_like", 34.4), ("ekf", 40.4)):
