@@ -207,6 +207,10 @@ class JSBSimAircraft:
             ("thr", "fcs/throttle-cmd-norm"))}
         self._get = {k: n.get_double_value for k, n in self._p.items()}
         self._put = {k: n.set_double_value for k, n in self._p.items()}
+        # what advance() and read() call at every step / sample, looked up once
+        self._loop_get = tuple(self._get[k] for k in ("phi", "p", "beta", "h", "hdot", "theta", "q", "vt"))
+        self._loop_put = tuple(self._put[k] for k in ("ail", "rud", "elev", "thr"))
+        self._read_get = tuple(self._get[k] for k in ("lat", "lon", "t", "h", "phi", "theta", "psi", "vt", "psidot"))
         self._thr0 = self._p["thr"].get_double_value()
         self._elev0 = self._p["elev"].get_double_value()
         self._theta0 = self._p["theta"].get_double_value()
@@ -233,10 +237,8 @@ class JSBSimAircraft:
         g, dt = self.gains, self.dt
         lim = self.info.max_bank
         phi_c = bank_cmd if -lim <= bank_cmd <= lim else (lim if bank_cmd > 0 else -lim)
-        get, put = self._get, self._put
-        phi_, p_, beta_, h_, hdot_, theta_, q_, vt_ = (get[k] for k in ("phi", "p", "beta", "h", "hdot", "theta",
-                                                                          "q", "vt"))
-        ail_, rud_, elev_, thr_ = (put[k] for k in ("ail", "rud", "elev", "thr"))
+        phi_, p_, beta_, h_, hdot_, theta_, q_, vt_ = self._loop_get
+        ail_, rud_, elev_, thr_ = self._loop_put
         kp, ki, kd, kb = g.roll_kp, g.roll_ki, g.roll_kd, g.beta_k
         kt, kq, kh, khd, khi, kl = g.pitch_k, g.pitch_kq, g.alt_k, g.alt_kd, g.alt_ki, g.bank_lift
         kv, kvi = g.speed_kp, g.speed_ki
@@ -278,10 +280,9 @@ class JSBSimAircraft:
     def read(self) -> tuple[float, float, float, float, float, float, float, float, float]:
         """The state after the last step as a plain tuple, in :class:`AircraftState`'s field order
         (what the flight loop reads at every sample: no object is built)."""
-        g = self._get
-        north, east = _north_east(g["lat"](), g["lon"]())
-        return (g["t"]() - self._t0, north, east, g["h"]() * FT, g["phi"](), g["theta"](),
-                g["psi"]() % (2 * math.pi), g["vt"]() * FT, g["psidot"]())
+        lat, lon, t, h, phi, theta, psi, vt, psidot = self._read_get
+        north, east = _north_east(lat(), lon())
+        return (t() - self._t0, north, east, h() * FT, phi(), theta(), psi() % (2 * math.pi), vt() * FT, psidot())
 
     @property
     def state(self) -> AircraftState:
