@@ -22,6 +22,11 @@ radius ``R``, airspeed ``v``). Laws and observers that read the true state (``l1
 user's own law and the continuous (exact, unsampled) sensor are refused: an online controller has
 only the range.
 
+The moving-target observer (``observer.kind = "moving_target"``, docs/theory.md §9) runs as in the
+engine — its body frame's continuous form, the law flown relative to the estimated target motion,
+the approach weave — since all of it is inside :func:`loiter.engine.rhs`; its world frame and
+continuous–discrete form, which the engine does not fly, are refused by its ``pack``.
+
 ``to_dict()`` / :meth:`Controller.from_dict` carry the whole state as JSON-safe data; the round trip
 is exact (floats are written in full by :mod:`json`).
 """
@@ -171,7 +176,7 @@ class Controller:
         if self._ek == observers.STATE_FEEDBACK:
             raise ConfigError("controller: observer.kind = 'state_feedback' reads the true state; an online "
                               "controller needs an observer of the range (luenberger, kalman_like, ekf, "
-                              "differentiator)")
+                              "differentiator, moving_target)")
         if sc.estimate.mode == "truth":
             raise ConfigError("controller: estimate.mode = 'truth' reads the true initial state; use "
                               "'range_only' or 'value'")
