@@ -274,6 +274,7 @@ def test_documented_6dof_comparison(tmp_path):
     ds = c6.compare_6dof(workers=2, out_dir=tmp_path)
     assert ds.sizes["cell"] == len(DOCUMENTED) and ds.sizes["run"] == 4
     assert (ds.summary_flown.sel(model="jsbsim").values == 1).all()
+    assert (ds.summary_flown.sel(model="dubins").values == 1).all()  # the EKF's runs too (compare.md)
     for k in range(ds.sizes["cell"]):
         key = (str(ds.scenario.values[k]), str(ds.law.values[k]), str(ds.observer.values[k]))
         dub, air, fail_d, fail_a, cap_a = DOCUMENTED[key]
