@@ -133,7 +133,7 @@ _SECTION = """
 {% if n %}
 {{ page.img(page.output("compare_6dof", ".png"), "steady radius error of every law and observer on the 6-DOF aircraft and on the Dubins model") }}
 <p>Every cell of the 6-DOF suite flown from the same {{ n.starts_per_cell | fmt }} starts and the same range-noise draws on JSBSim's {{ n.aircraft }} (loiter's inner loop holding bank, altitude and airspeed; the online controller flying the law) and on the Dubins model (R = {{ n.loiter_radius_m | fmt }} m). fail: the fraction of runs that do not hold {{ n.tolerance | pct }} of R to the end (capture: {{ n.capture_tolerance | pct }}); err: the median over the runs of the mean |range − R| over the last revolutions; worst: the worst run's largest; ratio: aircraft err / Dubins err; bank: the RMS of the roll minus the bank commanded, alt: the largest altitude deviation, on the aircraft over the same window. docs/compare.md ("On a 6-DOF aircraft") says what changes and why.</p>
-{{ page.table("compare_6dof.cells", n.COLUMNS, n.rows(), "the 6-DOF comparison, per cell", 3) }}
+{{ page.table("compare_6dof.cells", n.COLUMNS, n.rows(), "the 6-DOF comparison, per cell", 4) }}
 {{ page.command("compare_6dof") }}
 {% endif %}
 </section>
