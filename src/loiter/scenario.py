@@ -199,6 +199,12 @@ class Scenario(Frozen):
                 raise ValueError(f"sensor.latency: {self.sensor.latency} samples "
                                  f"({self.sensor.latency * self.sensor.period:g} s) must be shorter than "
                                  f"run.horizon ({self.run.horizon:g} s)")
+        g_period = getattr(self.guidance, "period", 0.0)
+        if g_period > 0.0:
+            ratio = g_period / self.run.dt
+            if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:
+                raise ValueError(f"guidance.rate: the guidance sample period ({g_period:g} s) must be a "
+                                 f"whole multiple of run.dt ({self.run.dt:g} s)")
         _check_rk4_step(self.observer, self.vehicle, norm, self.run.dt)
         if self.vehicle.model == "dubins" and self.wind.turbulence != "none":
             raise ValueError("wind.turbulence needs vehicle.model = 'jsbsim' (the kinematic model has "

@@ -26,18 +26,20 @@ from .. import observers, sensor, targets, vehicle
 from .. import wind as wind_model
 from .._jit import jit
 from ..guidance import base as law_base
+from ..observers import ekf
+from ..observers.ekf import covariance_step
 from ..targets import target_state
 from .layout import (B_K1, B_K2, B_K3, B_Y, B_YOLD, B_YS, CONVERGED, DIVERGED, GO, IC, IE, IS, ITH, IW, IX, IY,
                      LANES, MET_DROPPED, MET_DT_USED, MET_EFFORT, MET_FINAL_ERR_NORM, MET_FINAL_RADIUS_ERROR,
                      MET_FINAL_REDUCED_DISTANCE, MET_MAX_ABS_U, MET_MAX_STIFFNESS_DT, MET_OUTLIERS,
                      MET_SATURATED_TIME, MET_SETTLE_TIME, MET_SIGN_CHANGES, MET_STEADY_MAX, MET_STEADY_MEAN,
                      MET_T_END, NON_FINITE, NOT_CONVERGED, R_CODE, R_EFFORT, R_EP, R_FLAG, R_GX, R_GY, R_LAM,
-                     R_LAST_OUT, R_LP, R_MAXU, R_NDROP, R_NEXT_REC, R_NEXT_TICK, R_NOUT, R_NSIGN, R_REC, R_RHO2,
-                     R_RUN, R_SAT, R_SHELD, R_SIGN_PREV, R_SP, R_STEP, R_TICK, R_TP, R_U, R_VEH, R_WIND, R_WMAX,
+                     R_LAST_OUT, R_LP, R_MAXU, R_NDROP, R_NEXT_G, R_NEXT_REC, R_NEXT_TICK, R_NOUT, R_NSIGN, R_REC, R_RHO2,
+                     R_RUN, R_SAT, R_SHELD, R_SIGN_PREV, R_SP, R_STEP, R_TICK, R_TP, R_U, R_UHELD, R_VEH, R_WIND, R_WMAX,
                      R_WN, R_WSUM, R_XT, R_YT, REC_COS, REC_S, REC_SIN, REC_TARGET_X, REC_TARGET_Y, REC_THETA,
                      REC_U, REC_W, REC_X, REC_Y, REC_ZHAT1, REC_ZHAT2, REC_ZHAT3, STEP_LIMIT, STEP_UNSTABLE, at,
                      ring_row, state_row)
-from .rhs import rhs, tick_update
+from .rhs import rhs_held, tick_update
 from .tuples import axpy, finite, load, rk4_sum, store
 
 
@@ -114,6 +116,22 @@ def _held(W, l):
 
 
 @jit
+def _hold_covariance(l, W, width, ek, w, h):
+    """The EKF's covariance in the stage state: ``P`` at the step's start advanced over ``h`` by the
+    positive-definite step :func:`loiter.observers.ekf.covariance_step` with the flown turn rate
+    ``w`` of the last stage held (RK4's own increment of ``P`` is overwritten). Every other
+    observer: nothing."""
+    if ek == ekf.EKF:
+        ep = _col(W, R_EP, observers.N_PARAMS, l)
+        r_old = state_row(B_YOLD, width) + IE + ekf.X11
+        r_s = state_row(B_YS, width) + IE + ekf.X11
+        x = covariance_step(ep, W[at(r_old, l)], W[at(r_old + 1, l)], W[at(r_old + 2, l)], W[at(r_old + 3, l)],
+                            W[at(r_old + 4, l)], W[at(r_old + 5, l)], w, h)
+        for m in range(6):
+            W[at(r_s + m, l)] = x[m]
+
+
+@jit
 def stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2):
     """Stage 1 of lane ``l``'s step: ``k1`` at the step's start, and the per-step metrics (branch-free)."""
     width = len(zeros)
@@ -124,7 +142,15 @@ def stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2):
     step = W[at(R_STEP, l)]
     t = step * dt
     s_held, cont, gx, gy = _held(W, l)
-    k1, u, xt, yt, rho2, lam = rhs(t, y, s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp)
+    # the guidance sample-and-hold: a sampled law is evaluated at the step that starts its period
+    # (every round(period / dt) steps, counted in steps: dt / 2 samples at the same instants)
+    period = lp[law_base.I_SAMPLE]
+    fresh = step >= W[at(R_NEXT_G, l)]
+    k1, u, xt, yt, rho2, lam, u_law = rhs_held(t, y, s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp,
+                                               W[at(R_UHELD, l)], fresh)
+    if period > 0.0 and fresh:
+        W[at(R_UHELD, l)] = u_law
+        W[at(R_NEXT_G, l)] = step + math.floor(period / dt + 0.5)
     div = rho2 > div2
     inside = lo2 <= rho2 <= hi2 and a.sigma * yt < 0.0
     last_out = W[at(R_LAST_OUT, l)] if (inside or div) else t
@@ -158,6 +184,7 @@ def stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2):
     store(W, at(state_row(B_YOLD, width), l), LANES, y, ns)
     store(W, at(state_row(B_K1, width), l), LANES, k1, ns)
     store(W, at(state_row(B_YS, width), l), LANES, axpy(y, 0.5 * dt, k1, ns), ns)
+    _hold_covariance(l, W, width, ek, k1[ITH], 0.5 * dt)
 
 
 @jit
@@ -169,11 +196,12 @@ def stage(l, W, a, zeros, block_k, t_offset, c, tk, ek, lk):
     ns = IE + observers.n_states(ek)
     t = W[at(R_STEP, l)] * a.dt
     s_held, cont, gx, gy = _held(W, l)
-    k = rhs(t + t_offset, load(W, at(state_row(B_YS, width), l), LANES, ns, zeros), s_held, cont, gx, gy, veh, tk, tp,
-            wind, ek, ep, lk, lp)[0]
+    k = rhs_held(t + t_offset, load(W, at(state_row(B_YS, width), l), LANES, ns, zeros), s_held, cont, gx, gy, veh,
+                 tk, tp, wind, ek, ep, lk, lp, W[at(R_UHELD, l)], False)[0]
     store(W, at(state_row(block_k, width), l), LANES, k, ns)
     store(W, at(state_row(B_YS, width), l), LANES,
           axpy(load(W, at(state_row(B_YOLD, width), l), LANES, ns, zeros), c, k, ns), ns)
+    _hold_covariance(l, W, width, ek, k[ITH], c)
 
 
 @jit
@@ -186,8 +214,8 @@ def stage4(l, W, a, zeros, tk, ek, lk):
     ns = IE + observers.n_states(ek)
     step = W[at(R_STEP, l)]
     s_held, cont, gx, gy = _held(W, l)
-    k4 = rhs((step * dt) + dt, load(W, at(state_row(B_YS, width), l), LANES, ns, zeros), s_held, cont, gx, gy, veh, tk,
-             tp, wind, ek, ep, lk, lp)[0]
+    k4 = rhs_held((step * dt) + dt, load(W, at(state_row(B_YS, width), l), LANES, ns, zeros), s_held, cont, gx, gy,
+                  veh, tk, tp, wind, ek, ep, lk, lp, W[at(R_UHELD, l)], False)[0]
     yn = rk4_sum(load(W, at(state_row(B_YOLD, width), l), LANES, ns, zeros), dt / 6.0,
                  load(W, at(state_row(B_K1, width), l), LANES, ns, zeros), load(W, at(state_row(B_K2, width), l), LANES, ns, zeros),
                  load(W, at(state_row(B_K3, width), l), LANES, ns, zeros), k4, ns)
@@ -196,6 +224,12 @@ def stage4(l, W, a, zeros, tk, ek, lk):
     ok = finite(yn, ns) and math.isfinite(nrm)
     r_y = state_row(B_Y, width)
     store(W, at(r_y, l), LANES, yn, ns)
+    if ek == ekf.EKF:  # the covariance of the last stage state: P over the whole step (stage 3's w held)
+        r_s = state_row(B_YS, width) + IE + ekf.X11
+        for m in range(6):
+            v = W[at(r_s + m, l)]
+            W[at(r_y + IE + ekf.X11 + m, l)] = v
+            ok = ok and math.isfinite(v)
     W[at(r_y + IC, l)] = yn[IC] * nrm
     W[at(r_y + IS, l)] = yn[IS] * nrm
     code = W[at(R_CODE, l)]

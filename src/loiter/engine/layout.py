@@ -101,8 +101,8 @@ GROUP_MAX = 1024
 # state a stage is evaluated at: each ``width`` rows, see :func:`state_row`), then the latency ring.
 (R_SHELD, R_GX, R_GY, R_LAST_OUT, R_SIGN_PREV, R_NSIGN, R_SAT, R_EFFORT, R_MAXU, R_NDROP, R_NOUT, R_WSUM,
  R_WMAX, R_WN, R_U, R_XT, R_YT, R_RHO2, R_RUN, R_STEP, R_NEXT_TICK, R_NEXT_REC, R_REC, R_TICK, R_CODE,
- R_FLAG, R_LAM) = range(27)
-R_VEH = R_LAM + 1
+ R_FLAG, R_LAM, R_UHELD, R_NEXT_G) = range(29)
+R_VEH = R_NEXT_G + 1
 R_TP = R_VEH + vehicle.N_PARAMS
 R_WIND = R_TP + targets.N_PARAMS
 R_SP = R_WIND + wind_model.N_PARAMS

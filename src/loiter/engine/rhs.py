@@ -10,6 +10,7 @@ from __future__ import annotations
 from .. import observers, sensor, vehicle
 from .. import wind as wind_model
 from .._jit import jit
+from ..guidance import base as law_base
 from ..guidance import control as guidance_control
 from ..guidance import loop_rate as guidance_loop_rate
 from ..guidance.relative import factor_bound as relative_factor_bound
@@ -22,12 +23,27 @@ from .tuples import load
 
 @jit
 def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
-    """Coupled-loop right-hand side at time ``t`` for the state tuple ``y``.
+    """Coupled-loop right-hand side at time ``t`` for the state tuple ``y``, the law evaluated here
+    (a sampled law too: the reference path, the controller and the tests see the law itself).
 
     Returns ``(dy, u, xt, yt, rho2, lam)``: the derivative tuple, the commanded turn rate, the true
     moving-frame position and squared range (paper eqs. 3, 6), and ``lam``, a bound on ``|λ|`` of the
     loop's Jacobian here: the observer's block plus the law's loop through it (they act on the same
     estimate; norms add), or the vehicle's turn lag if larger (see :data:`.layout.STEP_LIMIT`).
+    """
+    d, u, xt, yt, rho2, lam, _ = rhs_held(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp,
+                                          0.0, True)
+    return d, u, xt, yt, rho2, lam
+
+
+@jit
+def rhs_held(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp, u_held, fresh):
+    """:func:`rhs` for the lanes, with the guidance sample-and-hold: a law that states a sample period
+    (``lp[I_SAMPLE] > 0``, :data:`loiter.guidance.base.I_SAMPLE`) is evaluated only when ``fresh``
+    (the lanes pass it at the step that starts a guidance period) and flies ``u_held`` otherwise; it
+    then adds no stiffness (its command does not depend on the state between samples). A law without
+    a sample period is evaluated at every stage whatever ``fresh`` says (bitwise the numbers of
+    :func:`rhs`). Returns :func:`rhs`'s tuple and the law's output ``u_law`` (the value to hold).
     """
     xT, yT, vTx, vTy = target_state(tk, tp, t)
     px = y[IX] - xT
@@ -48,17 +64,18 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
     # a moving-target observer: the law flies relative to the estimated target (its inputs in the
     # frame of the estimated relative velocity); for every other observer xr, yr = z2, z3 and u = u_law
     xr, yr, f = relative_inputs(ek, ep, e, z2, z3)
-    u_law = guidance_control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
+    sampled = lp[law_base.I_SAMPLE] > 0.0
+    u_law = u_held if (sampled and not fresh) else guidance_control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
     u = relative_output(ek, ep, e, lp, u_law, f, z1, t)
     w, dw = vehicle.turn_rate(veh, u, y[IW])
     s = rho2 if continuous else s_held
     de = observers.rates(ek, ep, e, s, w, t)
     # the local stiffness (stage 1 keeps it; the other stages drop it and the compiler with them)
-    lam = max(observers.stiffness(ek, ep, e, w, t)
-              + guidance_loop_rate(lk, lp, z1, xr, yr, xt, yt, va, vl, t, u_law, observers.feeds_back_input(ek))
-              * relative_factor_bound(ek, ep),
+    law_rate = 0.0 if sampled else guidance_loop_rate(lk, lp, z1, xr, yr, xt, yt, va, vl, t, u_law,
+                                                      observers.feeds_back_input(ek))
+    lam = max(observers.stiffness(ek, ep, e, w, t) + law_rate * relative_factor_bound(ek, ep),
               vehicle.stiffness(veh))
-    return (c + wx, sn + wy, w, -w * sn, w * c, dw) + de, u, xt, yt, rho2, lam
+    return (c + wx, sn + wy, w, -w * sn, w * c, dw) + de, u, xt, yt, rho2, lam, u_law
 
 
 @jit

@@ -30,8 +30,12 @@ class LawBase(Frozen):
 
 #: layout of a law's parameter row: ``p[0]`` direction sign σ, ``p[1]`` the loiter turn rate (1 in
 #: normalised units), ``p[2]`` the vehicle's turn limit ``umax`` (normalised, ≥ 1), ``p[3]``
-#: reserved; a law's own parameters start at ``p[FIRST_LAW_PARAM]``.
+#: (:data:`I_SAMPLE`) the guidance sample period (normalised; 0: the law is evaluated at every RK4
+#: stage); a law's own parameters start at ``p[FIRST_LAW_PARAM]``.
 FIRST_LAW_PARAM = 4
+#: the slot of the guidance sample period: a law that sets it is sampled and held by the engine
+#: (docs/theory.md, "Switching laws in a fixed-step engine")
+I_SAMPLE = 3
 
 
 def base_params(sign: float, umax: float) -> np.ndarray:

@@ -37,11 +37,12 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from .._config import Frequency
 from .._jit import jit
 from ..synthesis.feedback import u_star_scalar
 from ..units import Normalisation
 from ._util import ROTATION_STEP, rotation_slope
-from .base import LawBase
+from .base import I_SAMPLE, LawBase
 
 TIME_OPTIMAL = 40
 
@@ -54,6 +55,12 @@ class TimeOptimalLaw(LawBase):
     delta : float
         Boundary-layer width (normalised: loiter radii), ``≥ 0``; ``0`` is the exact law. See
         :func:`loiter.synthesis.optimal_feedback` for the four layers.
+    rate : frequency [Hz] ≥ 0
+        The guidance rate: the command is computed from the estimate every ``1/rate`` seconds and
+        held in between (an autopilot's guidance loop); the sample period must be a whole multiple
+        of ``run.dt``. ``0`` (default) evaluates the law at every RK4 stage: a discontinuous law
+        flown that way has no step-converged answer (docs/theory.md, "Switching laws in a
+        fixed-step engine"); the law table and the compare suite fly it at 20 Hz.
 
     Notes
     -----
@@ -63,10 +70,17 @@ class TimeOptimalLaw(LawBase):
 
     law: Literal["time_optimal"] = "time_optimal"
     delta: float = Field(0.0, ge=0.0, allow_inf_nan=False)
+    rate: Frequency = Field(0.0, ge=0.0)
+
+    @property
+    def period(self) -> float:
+        """The guidance sample period [s] (``0``: the command is evaluated at every RK4 stage)."""
+        return 1.0 / self.rate if self.rate > 0.0 else 0.0
 
     def pack(self, norm: Normalisation, umax: float) -> tuple[int, np.ndarray]:
         p = self.base_params(umax)
         p[4] = self.delta
+        p[I_SAMPLE] = self.period / norm.time
         return TIME_OPTIMAL, p
 
 

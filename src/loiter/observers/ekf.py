@@ -255,3 +255,90 @@ def local_stiffness(p, e, u, t):
     eigenvalues, so twice that bound covers both."""
     k1, k2, k3 = gain(p, e)
     return 2.0 * error_matrix_radius(k1, k2, k3, u)
+
+
+# --- the covariance step the engine takes (docs/theory.md, "The EKF's covariance step") ----------
+
+@jit
+def _x_minus_sin_over_cube(x):
+    """``(x - sin x) / x³``, accurate near 0 (its series below |x| = 0.1)."""
+    if abs(x) < 0.1:
+        x2 = x * x
+        return 1.0 / 6.0 - x2 * (1.0 / 120.0 - x2 * (1.0 / 5040.0 - x2 / 362880.0))
+    return (x - math.sin(x)) / (x * x * x)
+
+
+@jit
+def _lyapunov(p11, p12, p13, p22, p23, p33, u, q, h):
+    """The exact flow over ``h`` of ``P' = A(u) P + P A(u)ᵀ + Q`` (``u`` held):
+    ``F P Fᵀ + ∫₀ʰ e^{As} Q e^{Aᵀs} ds`` with ``F = e^{A(u) h}`` in closed form (the ``(x~, y~)``
+    block turns at rate ``u``, ``ρ²`` integrates ``2 x~``). A congruence plus a positive
+    semidefinite term: positive definite in, positive definite out."""
+    x = u * h
+    c = math.cos(x)
+    s = math.sin(x)
+    g3 = _x_minus_sin_over_cube(x)
+    f12 = 2.0 * (h if u == 0.0 else s / u)  # 2 sin(uh)/u
+    hs = math.sin(0.5 * x)
+    f13 = 0.0 if u == 0.0 else 4.0 * hs * hs / u  # 2 (1 - cos(uh))/u
+    # G = F P (rows of F: (1, f12, f13), (0, c, s), (0, -s, c))
+    g11 = p11 + f12 * p12 + f13 * p13
+    g12 = p12 + f12 * p22 + f13 * p23
+    g13 = p13 + f12 * p23 + f13 * p33
+    g21 = c * p12 + s * p13
+    g22 = c * p22 + s * p23
+    g23 = c * p23 + s * p33
+    g31 = -s * p12 + c * p13
+    g32 = -s * p22 + c * p23
+    g33 = -s * p23 + c * p33
+    q12 = q * (h * h if u == 0.0 else 4.0 * hs * hs / (u * u))
+    return (g11 + f12 * g12 + f13 * g13 + q * 8.0 * h * h * h * g3,
+            c * g12 + s * g13 + q12,
+            -s * g12 + c * g13 - q * 2.0 * h * h * x * g3,
+            c * g22 + s * g23 + q * h,
+            -s * g22 + c * g23,
+            -s * g32 + c * g33 + q * h)
+
+
+@jit
+def _measurement(p11, p12, p13, p22, p23, p33, ri, h):
+    """The exact flow over ``h`` of ``P' = -P Cᵀ R⁻¹ C P``: ``(P⁻¹ + h CᵀR⁻¹C)⁻¹``, the Kalman update
+    by a measurement of ``ρ²`` with variance ``R / h``, in Joseph's form ``G P Gᵀ + (R/h) k kᵀ``
+    (``k = P Cᵀ / (R/h + P11)``, ``G = I - k C``): positive definite whatever the rounding."""
+    rh = 1.0 / (ri * h)
+    d = rh + p11
+    k1 = p11 / d
+    k2 = p12 / d
+    k3 = p13 / d
+    a = 1.0 - k1
+    # G P with G = [[a, 0, 0], [-k2, 1, 0], [-k3, 0, 1]]
+    m11 = a * p11
+    m12 = a * p12
+    m13 = a * p13
+    m21 = p12 - k2 * p11
+    m22 = p22 - k2 * p12
+    m23 = p23 - k2 * p13
+    m31 = p13 - k3 * p11
+    m33 = p33 - k3 * p13
+    return (a * m11 + rh * k1 * k1,
+            a * m21 + rh * k1 * k2,
+            a * m31 + rh * k1 * k3,
+            m22 - k2 * m21 + rh * k2 * k2,
+            m23 - k3 * m21 + rh * k2 * k3,
+            m33 - k3 * m31 + rh * k3 * k3)
+
+
+@jit
+def covariance_step(p, x11, x12, x13, x22, x23, x33, u, h):
+    """The scaled covariance ``X`` advanced over ``h`` with the input ``u`` held: the Strang
+    splitting of the Riccati equation into its linear part (exact, :func:`_lyapunov`) and its
+    measurement part (exact, :func:`_measurement`) — half, whole, half. Each part maps a symmetric
+    positive definite matrix to one, so the step does for any ``u`` and any ``h``; it is second
+    order in ``h``. Returns the six entries of ``X`` in state order."""
+    ri = p[0]
+    q = p[1]
+    sg = p[2]
+    a = _lyapunov(sg * sg * x11, sg * x12, sg * x13, x22, x23, x33, u, q, 0.5 * h)
+    b = _measurement(a[0], a[1], a[2], a[3], a[4], a[5], ri, h)
+    c = _lyapunov(b[0], b[1], b[2], b[3], b[4], b[5], u, q, 0.5 * h)
+    return c[0] / (sg * sg), c[1] / sg, c[2] / sg, c[3], c[4], c[5]
