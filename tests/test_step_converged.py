@@ -239,11 +239,13 @@ def test_laws_time_optimal_rows_status_is_step_converged(half_step):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured: the time-optimal loop arrives on the circle along Γ with a miss "
-                                       "the size of the 1 % band: after first entering it the drone leaves it again by "
-                                       "up to 0.022 R at dt/4 (δ = 0 and 0.01) and 0.026 R (δ = 0) or 0.0096 R "
-                                       "(δ = 0.01) at dt/8, so whether it stays — the settle time, up to a revolution "
-                                       "later — turns on differences far below the step's error elsewhere; the "
-                                       "fixed-step engine does not locate the switches (no event location)")
+                                       "the size of the 1 % band, so whether it stays — the settle time, up to a "
+                                       "revolution later — turns on differences far below the step's error "
+                                       "elsewhere. Flown per RK4 stage 49 of the 144 runs (6 starts x 24 cells) "
+                                       "disagree between dt and dt/2; with the command sampled and held "
+                                       "(time_optimal.rate) 18 at 20 Hz and 35 at 10 Hz: the sampled boundary "
+                                       "layers are unstable discrete loops (sample period x |x~|/δ >> 2) whose "
+                                       "chattering amplifies the step's error (docs/theory.md §6.1)")
 def test_laws_time_optimal_rows_settle_times_are_step_converged(half_step):
     _laws_agree([law for _, law in _TIME_OPTIMAL], 6, laws_mod.QUICK["horizon"], half_step)
 
@@ -286,22 +288,63 @@ def test_montecarlo_spec_in_sweeps_is_step_converged(half_step):
                     sc.run.stride * sc.run.dt, "montecarlo")
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: one run (target-0.3, exact time-optimal law, EKF) is still "
-                                       "step_unstable at dt/16: the range-only prior puts the estimate on the law's "
-                                       "switching curve, the command flips every step, the covariance loses positive "
-                                       "definiteness and the Riccati equation blows up in finite time (non-finite at "
-                                       "0.51 ... 1.61 R/v from dt to dt/32) — not a stiffness a smaller step resolves")
-def test_compare_quick_is_step_converged(half_step):
-    """`loiter compare --quick` (2 starts per cell of suites/compare.toml): status and settle time."""
+def _compare_quick(half_step):
     from loiter.analysis.compare import run_compare
 
     a = run_compare(quick=True)
     with half_step():
         b = run_compare(quick=True)
+    return a, b
+
+
+@pytest.mark.slow
+def test_compare_quick_status_is_step_converged(half_step):
+    """`loiter compare --quick` (2 starts per cell of suites/compare.toml): the same status at dt and
+    dt/2 in every run, none ``step_unstable`` (before the EKF's covariance step, docs/theory.md §7.1:
+    one run, target 0.3, exact time-optimal law, EKF, was ``step_unstable`` down to dt/32)."""
+    a, b = _compare_quick(half_step)
+    np.testing.assert_array_equal(a["status"].values, b["status"].values)
+    assert not np.any(a["status"].values == engine.STEP_UNSTABLE)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured: the statuses agree in all 560 runs, but 20 settle times differ "
+                                       "between dt and dt/2 by more than one sample (0.5 s), every one of them a run "
+                                       "of a discontinuous component: the range-only sliding mode law (14 runs), "
+                                       "the exact time-optimal law (4) and the super-twisting differentiator "
+                                       "under sliding_mode_bl (2); the smooth laws, the EKF's included, agree to "
+                                       "0.025 s (docs/theory.md §6.1)")
+def test_compare_quick_is_step_converged(half_step):
+    """`loiter compare --quick` (2 starts per cell of suites/compare.toml): status and settle time."""
+    a, b = _compare_quick(half_step)
     sample = 10 * 0.05
     _agree_runs(a["status"].values.ravel(), b["status"].values.ravel(), a["settle_time"].values.ravel(),
                 b["settle_time"].values.ravel(), sample, "compare")
+
+
+def test_the_compare_suites_ekf_run_converges_at_every_step(half_step):
+    """The compare suite's run that blew up (target at 0.3 v, the exact time-optimal law, the EKF, its
+    2 quick starts): with the covariance advanced by the positive-definite step (docs/theory.md
+    §7.1) every run is finite and not ``step_unstable`` at dt, dt/2 and dt/4, with the same status
+    and settle times within one recording sample. (Before: ``step_unstable`` down to dt/32, the
+    covariance non-finite after 0.5-1.6 R/v.)"""
+    from loiter.analysis.compare import _run_cell
+    from loiter.analysis.compare_suite import _load, default_suite_path
+
+    suite, cells, _ = _load(default_suite_path())
+    entry = {s.name: s for s in suite.scenarios}["target-0.3"]
+    cell = next(c for c in cells if (c.scenario, c.law, c.observer) == ("target-0.3", "time_optimal", "ekf"))
+    n = suite.modes["quick"].starts
+    out = []
+    for k in range(3):
+        with half_step(k):
+            out.append(_run_cell(cell, suite, entry, n))
+    sample = cell.sc.run.stride * cell.sc.run.dt
+    for r in out:
+        assert not np.any(np.isin(r["status"], [engine.NON_FINITE, engine.STEP_UNSTABLE, engine.DIVERGED])), r["status"]
+        assert np.all(np.isfinite(r["final_radius_error"]))
+    for r in out[1:]:
+        _agree_runs(out[0]["status"], r["status"], out[0]["settle_time"], r["settle_time"], sample, "compare ekf")
 
 
 # --- the energy identity along the default runs ----------------------------------------------------
