@@ -58,9 +58,11 @@ class TimeOptimalLaw(LawBase):
     rate : frequency [Hz] ≥ 0
         The guidance rate: the command is computed from the estimate every ``1/rate`` seconds and
         held in between (an autopilot's guidance loop); the sample period must be a whole multiple
-        of ``run.dt``. ``0`` (default) evaluates the law at every RK4 stage: a discontinuous law
-        flown that way has no step-converged answer (docs/theory.md, "Switching laws in a
-        fixed-step engine"); the law table and the compare suite fly it at 20 Hz.
+        of ``run.dt`` (dt and dt/2 then fly the same sampled system). ``0`` (default) evaluates
+        the law at every RK4 stage, where a switch falls where the step puts it. Neither makes the
+        law's settle times step-converged (measured, docs/theory.md §6.1: the sampled boundary
+        layers are unstable discrete loops; the exact law at 20 Hz never holds a 1 % band), so the
+        law table and the compare suite fly it per stage.
 
     Notes
     -----

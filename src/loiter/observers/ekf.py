@@ -59,6 +59,16 @@ Numerics, measured on the paper's 24 starts in [-10, 10]² (HALE scenario, RK4 a
   ``process_std = 0`` and the law with ``a = 0`` RK4 lost 2 of 24 runs to it; with the default
   noise none.
 
+**In the batch engine the covariance is not RK4's** (docs/theory.md §7.1): the lanes advance ``X``
+over each stage by :func:`covariance_step`, a Strang splitting of the Riccati equation into its
+linear part and its measurement part, both exact, with the flown turn rate of the previous stage
+held. It maps a positive definite ``P`` to one for any input and any step; RK4 did not when a
+switching law's command changed sign between the stages (the compare suite's run with the exact
+time-optimal law and a target at 0.3 v: ``P`` indefinite, then non-finite within 0.5–1.6 R/v at every
+step down to dt/32). The estimate ``ẑ`` is RK4's, with the gain of its stage. :func:`rates` is the
+continuous filter, which the reference path, the controller and the linearisation integrate. The
+measurements above were taken with RK4 on the covariance.
+
 State layout (9 numbers): ``ẑ1, ẑ2, ẑ3, X11, X12, X13, X22, X23, X33``; :func:`covariance`
 returns ``P``.
 """
