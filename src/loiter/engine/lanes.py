@@ -39,7 +39,7 @@ from .layout import (B_K1, B_K2, B_K3, B_Y, B_YOLD, B_YS, CONVERGED, DIVERGED, G
                      R_WN, R_WSUM, R_XT, R_YT, REC_COS, REC_S, REC_SIN, REC_TARGET_X, REC_TARGET_Y, REC_THETA,
                      REC_U, REC_W, REC_X, REC_Y, REC_ZHAT1, REC_ZHAT2, REC_ZHAT3, STEP_LIMIT, STEP_UNSTABLE, at,
                      ring_row, state_row)
-from .rhs import rhs_held, tick_update
+from .rhs import rhs_held, sampled, tick_update
 from .tuples import axpy, finite, load, rk4_sum, store
 
 
@@ -144,13 +144,13 @@ def stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2):
     s_held, cont, gx, gy = _held(W, l)
     # the guidance sample-and-hold: a sampled law is evaluated at the step that starts its period
     # (every round(period / dt) steps, counted in steps: dt / 2 samples at the same instants)
-    period = lp[law_base.I_SAMPLE]
-    fresh = step >= W[at(R_NEXT_G, l)]
+    held = sampled(lk, lp)
+    fresh = held and step >= W[at(R_NEXT_G, l)]
     k1, u, xt, yt, rho2, lam, u_law = rhs_held(t, y, s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp,
                                                W[at(R_UHELD, l)], fresh)
-    if period > 0.0 and fresh:
+    if fresh:
         W[at(R_UHELD, l)] = u_law
-        W[at(R_NEXT_G, l)] = step + math.floor(period / dt + 0.5)
+        W[at(R_NEXT_G, l)] = step + math.floor(lp[law_base.I_SAMPLE] / dt + 0.5)
     div = rho2 > div2
     inside = lo2 <= rho2 <= hi2 and a.sigma * yt < 0.0
     last_out = W[at(R_LAST_OUT, l)] if (inside or div) else t

@@ -15,10 +15,19 @@ from ..guidance import control as guidance_control
 from ..guidance import loop_rate as guidance_loop_rate
 from ..guidance.relative import factor_bound as relative_factor_bound
 from ..guidance.relative import relative_inputs, relative_output
+from ..guidance.time_optimal import TIME_OPTIMAL
 from ..targets import target_state
 from ..wind import gust_update
 from .layout import IC, IE, IS, IW, IX, IY
 from .tuples import load
+
+
+@jit
+def sampled(lk, lp):
+    """Whether the law ``lk`` is sampled and held: the time-optimal law with a guidance rate (its
+    ``lp[I_SAMPLE] > 0``). A compile-time ``False`` for every other law in the kernels compiled for
+    fixed kinds, so their code is the per-stage engine's."""
+    return lk == TIME_OPTIMAL and lp[law_base.I_SAMPLE] > 0.0
 
 
 @jit
@@ -39,7 +48,7 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
 @jit
 def rhs_held(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp, u_held, fresh):
     """:func:`rhs` for the lanes, with the guidance sample-and-hold: a law that states a sample period
-    (``lp[I_SAMPLE] > 0``, :data:`loiter.guidance.base.I_SAMPLE`) is evaluated only when ``fresh``
+    (:func:`sampled`; ``lp[I_SAMPLE] > 0``, :data:`loiter.guidance.base.I_SAMPLE`) is evaluated only when ``fresh``
     (the lanes pass it at the step that starts a guidance period) and flies ``u_held`` otherwise; it
     then adds no stiffness (its command does not depend on the state between samples). A law without
     a sample period is evaluated at every stage whatever ``fresh`` says (bitwise the numbers of
@@ -64,14 +73,14 @@ def rhs_held(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp
     # a moving-target observer: the law flies relative to the estimated target (its inputs in the
     # frame of the estimated relative velocity); for every other observer xr, yr = z2, z3 and u = u_law
     xr, yr, f = relative_inputs(ek, ep, e, z2, z3)
-    sampled = lp[law_base.I_SAMPLE] > 0.0
-    u_law = u_held if (sampled and not fresh) else guidance_control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
+    held = sampled(lk, lp)
+    u_law = u_held if (held and not fresh) else guidance_control(lk, lp, z1, xr, yr, xt, yt, va, vl, t)
     u = relative_output(ek, ep, e, lp, u_law, f, z1, t)
     w, dw = vehicle.turn_rate(veh, u, y[IW])
     s = rho2 if continuous else s_held
     de = observers.rates(ek, ep, e, s, w, t)
     # the local stiffness (stage 1 keeps it; the other stages drop it and the compiler with them)
-    law_rate = 0.0 if sampled else guidance_loop_rate(lk, lp, z1, xr, yr, xt, yt, va, vl, t, u_law,
+    law_rate = 0.0 if held else guidance_loop_rate(lk, lp, z1, xr, yr, xt, yt, va, vl, t, u_law,
                                                       observers.feeds_back_input(ek))
     lam = max(observers.stiffness(ek, ep, e, w, t) + law_rate * relative_factor_bound(ek, ep),
               vehicle.stiffness(veh))
