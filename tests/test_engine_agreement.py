@@ -63,7 +63,10 @@ def final_state(ds):
 
 
 KINKED = {"sliding_mode-boundary-layer": 1e-6, "pd_like": 1e-6, "turn-rate-limit": 1e-5,
-          "luenberger-schedule": 1e-4}
+          "luenberger-schedule": 1e-4,
+          # not a kink: the engine advances the EKF's covariance by a second-order, positive-definite
+          # splitting of the Riccati equation (docs/theory.md §7.1), not by RK4; measured 4.1e-7
+          "ekf": 2e-6}
 ALL = {**CASES, "differentiator": {"observer": {"kind": "differentiator"}, "guidance": {"law": "pd_like"}},
        "sliding_mode-pure": {"guidance": {"law": "sliding_mode"}}}
 
