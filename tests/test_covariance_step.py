@@ -150,4 +150,4 @@ def test_a_guidance_rate_the_step_does_not_divide_is_refused():
     with pytest.raises(ValueError, match=r"guidance\.rate: the guidance sample period \(0\.0333333 s\) must be a "
                                          r"whole multiple of run\.dt"):
         loiter.Scenario().replace(guidance={"law": "time_optimal", "rate": 30.0})
-    assert loiter.Scenario().replace(guidance={"law": "time_optimal", "rate": 10.0}).guidance.period == 0.1
+    assert loiter.Scenario().replace(guidance={"law": "time_optimal", "rate": 10.0}).guidance.sample_period == 0.1

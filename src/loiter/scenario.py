@@ -199,7 +199,7 @@ class Scenario(Frozen):
                 raise ValueError(f"sensor.latency: {self.sensor.latency} samples "
                                  f"({self.sensor.latency * self.sensor.period:g} s) must be shorter than "
                                  f"run.horizon ({self.run.horizon:g} s)")
-        g_period = getattr(self.guidance, "period", 0.0)
+        g_period = getattr(self.guidance, "sample_period", 0.0)  # a sampled law (time_optimal.rate)
         if g_period > 0.0:
             ratio = g_period / self.run.dt
             if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:

@@ -75,14 +75,14 @@ class TimeOptimalLaw(LawBase):
     rate: Frequency = Field(0.0, ge=0.0)
 
     @property
-    def period(self) -> float:
+    def sample_period(self) -> float:
         """The guidance sample period [s] (``0``: the command is evaluated at every RK4 stage)."""
         return 1.0 / self.rate if self.rate > 0.0 else 0.0
 
     def pack(self, norm: Normalisation, umax: float) -> tuple[int, np.ndarray]:
         p = self.base_params(umax)
         p[4] = self.delta
-        p[I_SAMPLE] = self.period / norm.time
+        p[I_SAMPLE] = self.sample_period / norm.time
         return TIME_OPTIMAL, p
 
 
