@@ -5,8 +5,6 @@ sample-and-hold of a law that states a rate (``time_optimal.rate``)."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp

@@ -189,7 +189,9 @@ def _riccati_eigs(r: float, q: float, p11: float, p0: float, u: float, t_end: fl
     times = np.concatenate([[0.0], np.geomspace(t0, t_end, n)])
     P = np.diag([p11, p0, p0])
     out = []
-    from scipy.linalg import expm  # here: scipy.linalg costs 0.2 s to import, most runs never need it
+    from scipy.linalg import (
+        expm,  # here: scipy.linalg costs 0.2 s to import, most runs never need it
+    )
 
     for dt in np.diff(times):
         E = expm(H * dt)
@@ -291,14 +293,12 @@ def _lyapunov(p11, p12, p13, p22, p23, p33, u, q, h):
     f12 = 2.0 * (h if u == 0.0 else s / u)  # 2 sin(uh)/u
     hs = math.sin(0.5 * x)
     f13 = 0.0 if u == 0.0 else 4.0 * hs * hs / u  # 2 (1 - cos(uh))/u
-    # G = F P (rows of F: (1, f12, f13), (0, c, s), (0, -s, c))
+    # G = F P (rows of F: (1, f12, f13), (0, c, s), (0, -s, c)); the entries F P Fᵀ needs
     g11 = p11 + f12 * p12 + f13 * p13
     g12 = p12 + f12 * p22 + f13 * p23
     g13 = p13 + f12 * p23 + f13 * p33
-    g21 = c * p12 + s * p13
     g22 = c * p22 + s * p23
     g23 = c * p23 + s * p33
-    g31 = -s * p12 + c * p13
     g32 = -s * p22 + c * p23
     g33 = -s * p23 + c * p33
     q12 = q * (h * h if u == 0.0 else 4.0 * hs * hs / (u * u))
@@ -321,10 +321,8 @@ def _measurement(p11, p12, p13, p22, p23, p33, ri, h):
     k2 = p12 / d
     k3 = p13 / d
     a = 1.0 - k1
-    # G P with G = [[a, 0, 0], [-k2, 1, 0], [-k3, 0, 1]]
+    # G P with G = [[a, 0, 0], [-k2, 1, 0], [-k3, 0, 1]] (the entries G P Gᵀ needs)
     m11 = a * p11
-    m12 = a * p12
-    m13 = a * p13
     m21 = p12 - k2 * p11
     m22 = p22 - k2 * p12
     m23 = p23 - k2 * p13
