@@ -326,8 +326,10 @@ def test_the_compare_suites_ekf_run_converges_at_every_step(half_step):
     """The compare suite's run that blew up (target at 0.3 v, the exact time-optimal law, the EKF, its
     2 quick starts): with the covariance advanced by the positive-definite step (docs/theory.md
     §7.1) every run is finite and not ``step_unstable`` at dt, dt/2 and dt/4, with the same status
-    and settle times within one recording sample. (Before: ``step_unstable`` down to dt/32, the
-    covariance non-finite after 0.5-1.6 R/v.)"""
+    and settle times within one recording sample (measured: both runs ``not_converged`` at all three
+    steps — the law does not hold the 1 % band about this moving target — so the step-converged
+    answer is that it does not settle). (Before: ``step_unstable`` down to dt/32, the covariance
+    non-finite after 0.5-1.6 R/v.)"""
     from loiter.analysis.compare import _run_cell
     from loiter.analysis.compare_suite import _load, default_suite_path
 
