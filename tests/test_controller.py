@@ -24,6 +24,8 @@ CASES = {
     "tangent-kalman_like-lag": {"guidance": {"law": "tangent", "radius": 200.0},
                                 "observer": {"kind": "kalman_like"},
                                 "vehicle.turn_time_constant": 1.0},
+    # the EKF: its covariance advanced by the engine's positive-definite step (docs/theory.md §7.1)
+    "smooth-ekf": {"observer": {"kind": "ekf"}},
     # the moving-target observer (docs/theory.md §9; both lifts, the body frame's continuous form the
     # engine flies): the law flown relative to the estimated target, with the approach weave
     "fast-moving_target-cv": {"guidance": {"law": "fast", "radius": 200.0},

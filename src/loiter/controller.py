@@ -39,6 +39,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from . import engine, observers, sensor
+from .observers import ekf
+from .observers.ekf import covariance_step
 from .engine.rhs import rhs
 from .engine.tuples import axpy, load, rk4_sum, store
 from ._jit import jit
@@ -47,24 +49,41 @@ from .guidance import CustomLaw, gvf, l1, vector_field
 from .scenario import Scenario, scenario_from_dict
 from .units import G0
 
+#: where the EKF's six covariance entries sit in the state tuple
+_P0, _P1 = engine.IE + ekf.X11, engine.IE + ekf.X11 + 6
+
 #: laws that read the true relative position and velocity (not only the estimate)
 TRUTH_LAWS = {l1.L1: "l1", vector_field.VECTOR_FIELD: "vector_field", gvf.GVF: "gvf"}
 STATE_VERSION = 1
 
 
 @jit
+def _hold_covariance(ys, y, ek, ep, w, h):
+    """The stage state ``ys`` with the EKF's covariance replaced as the lanes do
+    (:func:`loiter.engine.lanes._hold_covariance`): ``P`` of the step's start ``y`` advanced over
+    ``h`` by :func:`loiter.observers.ekf.covariance_step` with the stage's flown turn rate ``w``
+    held. Every other observer: ``ys`` as it is."""
+    if ek == ekf.EKF:
+        j = engine.IE + ekf.X11
+        x = covariance_step(ep, y[j], y[j + 1], y[j + 2], y[j + 3], y[j + 4], y[j + 5], w, h)
+        return ys[:_P0] + x + ys[_P1:]
+    return ys
+
+
+@jit
 def _rk4_step(y, t, h, s_held, veh, tk, tp, wind, ek, ep, lk, lp, ns):
     """One RK4 step of the engine's right-hand side from the state tuple ``y`` at ``t``, step ``h``:
-    the stages and combinations of the engine's lanes (``_stage1`` … ``_stage4``), the heading
-    vector renormalised as there. Returns the new state tuple."""
+    the stages and combinations of the engine's lanes (``stage1`` … ``stage4``, the EKF's covariance
+    held as there), the heading vector renormalised as there. Returns the new state tuple."""
     k1 = rhs(t, y, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    ys = axpy(y, 0.5 * h, k1, ns)
+    ys = _hold_covariance(axpy(y, 0.5 * h, k1, ns), y, ek, ep, k1[engine.ITH], 0.5 * h)
     k2 = rhs(t + 0.5 * h, ys, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    ys = axpy(y, 0.5 * h, k2, ns)
+    ys = _hold_covariance(axpy(y, 0.5 * h, k2, ns), y, ek, ep, k2[engine.ITH], 0.5 * h)
     k3 = rhs(t + 0.5 * h, ys, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    ys = axpy(y, h, k3, ns)
+    ys = _hold_covariance(axpy(y, h, k3, ns), y, ek, ep, k3[engine.ITH], h)
     k4 = rhs(t + h, ys, s_held, False, 0.0, 0.0, veh, tk, tp, wind, ek, ep, lk, lp)[0]
-    yn = rk4_sum(y, h / 6.0, k1, k2, k3, k4, ns)
+    # the EKF's covariance of the step's end: the last stage state's (as the lanes' stage 4)
+    yn = _hold_covariance(rk4_sum(y, h / 6.0, k1, k2, k3, k4, ns), y, ek, ep, k3[engine.ITH], h)
     nrm = 1.0 / math.sqrt(yn[engine.IC] * yn[engine.IC] + yn[engine.IS] * yn[engine.IS])
     return (yn[0], yn[1], yn[2], yn[3] * nrm, yn[4] * nrm) + yn[5:]
 
