@@ -73,7 +73,8 @@ def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
                   dt_rec * np.count_nonzero(np.abs(ui) >= umax), dt_rec * np.sum(ui**2), np.nan, np.nan,
                   np.abs(rad[win]).mean() if win.any() else np.nan,
                   np.abs(rad[win]).max() if win.any() else np.nan, t_end,
-                  np.nan, np.nan)  # no fixed step: no stiffness ratio and no step to report
+                  np.nan, np.nan,  # no fixed step: no stiffness ratio and no step to report
+                  *rec[i, last, layout.REC_VX_EST:layout.REC_VINFO + 1])  # the moving-target estimate
     return met, status
 
 

@@ -25,11 +25,19 @@ _MET_UNITS = {"settle_time": ("s", "time"), "final_radius_error": ("m", "length"
               "effort": ("1", None), "dropped": ("1", None), "outliers": ("1", None),
               "steady_mean_abs_radius_error": ("m", "length"),
               "steady_max_abs_radius_error": ("m", "length"), "t_end": ("s", "time"),
-              "max_stiffness_dt": ("1", None), "dt_used": ("s", "time")}
+              "max_stiffness_dt": ("1", None), "dt_used": ("s", "time"),
+              "final_target_vx_est": ("m s-1", "speed"), "final_target_vy_est": ("m s-1", "speed"),
+              "final_velocity_information": ("1", None)}
 _MET_LONG = {"max_stiffness_dt": "largest |lambda|*dt seen (bound on the loop's local stiffness times the "
                                  f"step; RK4 is flagged step_unstable above {layout.STEP_LIMIT:.4f})",
              "dt_used": "the RK4 step this run was integrated with (run.dt, or a halving of it after a "
-                        "step_unstable run was re-run; NaN on the reference path)"}
+                        "step_unstable run was re-run; NaN on the reference path)",
+             "final_target_vx_est": "a moving-target observer's estimated target velocity at the end, east "
+                                    "(NaN: the observer estimates no target motion)",
+             "final_target_vy_est": "the same, north",
+             "final_velocity_information": "a moving-target observer's velocity information at the end: "
+                                           "lambda_min of the information on the target velocity, the other "
+                                           "states marginalised out (normalised; NaN for other observers)"}
 
 
 def build_dataset(sc, pre, rec, met, status, integrator: str, extra: dict | None = None) -> xr.Dataset:
@@ -74,11 +82,20 @@ def build_dataset(sc, pre, rec, met, status, integrator: str, extra: dict | None
                 "time_norm": ("time", t_n, {"units": "R/v", "long_name": "normalised time"}),
                 "component": ["z1", "z2", "z3"]},
     )
+    if np.isfinite(f["velocity_information"]).any():  # a moving-target observer: its estimate of the motion
+        S = norm.speed
+        ds["target_vx_est"] = (dims, f["target_vx_est"] * S, {"units": "m s-1", "long_name":
+                                                             "estimated target velocity, east (air-relative in wind)"})
+        ds["target_vy_est"] = (dims, f["target_vy_est"] * S, {"units": "m s-1", "long_name":
+                                                             "estimated target velocity, north"})
+        ds["velocity_information"] = (dims, f["velocity_information"], {
+            "units": "1", "long_name": "lambda_min of the observer's information on the target velocity, the "
+                                       "other states marginalised out (normalised)"})
     for name, (values, units, long_name) in (extra or {}).items():
         ds[name] = (dims, values, {"units": units, "long_name": long_name})
     for j, name in enumerate(layout.MET_FIELDS):
         unit, dim = _MET_UNITS[name]
-        scale = {"time": norm.time, "length": norm.length, None: 1.0}[dim]
+        scale = {"time": norm.time, "length": norm.length, "speed": norm.speed, None: 1.0}[dim]
         ds[name] = ("run", met[:, j] * scale, {"units": unit, **({"long_name": _MET_LONG[name]}
                                                                  if name in _MET_LONG else {})})
     ds.attrs.update({

@@ -123,6 +123,8 @@ def _run_cell(cell: _Cell, suite: CompareSuite, entry: ScenarioEntry, n: int) ->
     R, T = norm.length, norm.time
     t_end = met[:, _M["t_end"]]
     umax = float(batch.pre.veh[0, 0])
+    vx_est, vy_est = met[:, _M["final_target_vx_est"]] * v, met[:, _M["final_target_vy_est"]] * v
+    tvx, tvy = _motion_truth(sc, fields, n)
     return {
         "status": status.astype(np.int8),
         "settle_time": met[:, _M["settle_time"]] * T,
@@ -138,8 +140,28 @@ def _run_cell(cell: _Cell, suite: CompareSuite, entry: ScenarioEntry, n: int) ->
         "start_x": xt0 * R,
         "start_y": yt0 * R,
         "motion_direction": np.degrees(direction) if fields else np.full(n, np.nan),
+        "velocity_information": met[:, _M["final_velocity_information"]],
+        "final_velocity_error": np.hypot(vx_est - tvx, vy_est - tvy),
         "_umax_ratio": np.full(n, umax),
     }
+
+
+def _motion_truth(sc, fields: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The target's velocity relative to the air [m/s], per run: what a moving-target observer
+    estimates (a steady wind ``ω`` is a target moving at ``-ω``); NaN for a target whose velocity
+    changes (the final error is then not defined by one number)."""
+    t = sc.target
+    if "target.velocity.0" in fields:
+        tvx, tvy = fields["target.velocity.0"], fields["target.velocity.1"]
+    elif t.kind == "constant_velocity":
+        tvx, tvy = np.full(n, float(t.velocity[0])), np.full(n, float(t.velocity[1]))
+    elif t.kind == "fixed":
+        tvx, tvy = np.zeros(n), np.zeros(n)
+    else:
+        return np.full(n, np.nan), np.full(n, np.nan)
+    wvx = fields.get("wind.velocity.0", np.full(n, float(sc.wind.velocity[0])))
+    wvy = fields.get("wind.velocity.1", np.full(n, float(sc.wind.velocity[1])))
+    return tvx - wvx, tvy - wvy
 
 
 _RUN_ATTRS = {
@@ -158,6 +180,11 @@ _RUN_ATTRS = {
     "start_y": {"units": "m", "long_name": "start position relative to the target, y"},
     "motion_direction": {"units": "deg", "long_name": "direction of the target's motion, or the direction the "
                                                       "wind comes from (NaN: neither)"},
+    "velocity_information": {"units": "1", "long_name": "a moving-target observer's information on the target "
+                                                        "velocity at the end (lambda_min, other states marginalised; "
+                                                        "NaN for other observers)"},
+    "final_velocity_error": {"units": "m s-1", "long_name": "|estimated - true target velocity relative to the air| "
+                                                            "at the end (NaN for other observers)"},
 }
 
 _SUMMARY_ATTRS = {
@@ -173,6 +200,10 @@ _SUMMARY_ATTRS = {
     "saturated_fraction": {"units": "1", "long_name": "mean over runs of the saturated fraction of the horizon"},
     "sign_changes_per_min": {"units": "min-1", "long_name": "mean over runs of sign changes of u per minute"},
     "diverged": {"units": "1", "long_name": "fraction of runs diverged or non-finite"},
+    "velocity_information": {"units": "1", "long_name": "median over runs of the final velocity information "
+                                                        "(moving-target observers; NaN otherwise)"},
+    "final_velocity_error": {"units": "m s-1", "long_name": "median over runs of the final target-velocity error "
+                                                            "(moving-target observers; NaN otherwise)"},
 }
 
 
@@ -201,6 +232,8 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
         "saturated_fraction": over("saturated_fraction", np.mean),
         "sign_changes_per_min": over("sign_changes_per_min", np.mean),
         "diverged": float(np.mean(~finished)),
+        "velocity_information": over("velocity_information", np.median),
+        "final_velocity_error": over("final_velocity_error", np.median),
     }
 
 

@@ -17,7 +17,8 @@ __all__ = ["KEY_COLUMNS", "compare_document", "format_markdown", "to_dataframe",
 #: per-cell summary variables of the dataset, in table order
 SUMMARY_FIELDS = ("failed", "settle_time_median", "settle_time_p90", "capture_failed",
                   "capture_time_median", "steady_mean_error", "steady_max_error", "steady_worst_error",
-                  "u_rms_ratio", "saturated_fraction", "sign_changes_per_min", "diverged")
+                  "u_rms_ratio", "saturated_fraction", "sign_changes_per_min", "diverged",
+                  "velocity_information", "final_velocity_error")
 
 def _columns(ds: xr.Dataset) -> list[tuple[str, str]]:
     """``(summary field, column title)`` in table order (titles carry the tolerances)."""
@@ -43,7 +44,8 @@ def to_dataframe(ds: xr.Dataset):
             "information": ds["information"].values, "loiter_radius_m": ds["loiter_radius"].values,
             "runs": np.full(ds.sizes["cell"], ds.sizes["run"])}
     units = {"settle_time_median": "_s", "settle_time_p90": "_s", "capture_time_median": "_s",
-             "steady_mean_error": "_m", "steady_max_error": "_m", "steady_worst_error": "_m"}
+             "steady_mean_error": "_m", "steady_max_error": "_m", "steady_worst_error": "_m",
+             "final_velocity_error": "_m_per_s"}
     for f in SUMMARY_FIELDS:
         cols[f + units.get(f, "")] = ds[f"summary_{f}"].values
     return pd.DataFrame(cols)
@@ -58,6 +60,8 @@ def _fmt(field: str, x: float) -> str:
         return f"{x:.0f}"
     if field in ("steady_mean_error", "steady_max_error", "steady_worst_error"):
         return f"{x:.2f}" if x < 10 else (f"{x:.1f}" if x < 100 else f"{x:.0f}")
+    if field == "velocity_error":
+        return f"{x:.3f}"
     if field == "sign_changes_per_min":
         return f"{x:.1f}" if x < 100 else f"{x:.0f}"
     return f"{x:.2f}"
@@ -99,7 +103,34 @@ def compare_document(ds: xr.Dataset) -> Document:
                 row[len(KEY_COLUMNS)] += f" (†{float(ds['summary_diverged'].values[i]):.2f})"
             rows.append(tuple(row))
         blocks.append(Block("table", table=Table("", columns, tuple(rows), align)))
+    blocks += _motion_blocks(ds)
     return Document(tuple(blocks))
+
+
+def _motion_blocks(ds: xr.Dataset) -> list[Block]:
+    """The estimated target motion of the cells whose observer estimates it (the moving-target
+    observers): the velocity information and the velocity error at the end, per scenario; nothing
+    when no cell has such an observer."""
+    if "summary_velocity_information" not in ds:
+        return []
+    info = ds["summary_velocity_information"].values
+    idx = np.flatnonzero(np.isfinite(info))
+    if not idx.size:
+        return []
+    rows = tuple((str(ds["scenario"].values[i]), str(ds["law"].values[i]), str(ds["observer"].values[i]),
+                  _fmt("failed", float(ds["summary_failed"].values[i])),
+                  f"{info[i]:.3g}", _fmt("velocity_error", float(ds["summary_final_velocity_error"].values[i])))
+                 for i in idx)
+    return [Block("heading", "The estimated target motion"),
+            Block("prose", "Cells whose observer estimates the target's motion: the velocity information at the "
+                           "end of the horizon (λmin of the observer's information on the target velocity, the "
+                           "other states marginalised out; normalised; median over the runs) and the error of the "
+                           "estimated target velocity relative to the air (the target's velocity less the wind) "
+                           "at the end, median over the runs (n/a: a target whose velocity changes)."),
+            Block("table", table=Table("", ("scenario", "law", "observer", f"fail {ds.attrs['tolerance'] * 100:g}%",
+                                            "velocity information",
+                                            "velocity error [m/s]"), rows,
+                                       ("left", "left", "left", "right", "right", "right")))]
 
 
 def format_markdown(ds: xr.Dataset) -> str:

@@ -26,6 +26,7 @@ from .. import observers, sensor, targets, vehicle
 from .. import wind as wind_model
 from .._jit import jit
 from ..guidance import base as law_base
+from ..guidance.relative import velocity_record
 from ..targets import target_state
 from .layout import (B_K1, B_K2, B_K3, B_Y, B_YOLD, B_YS, CONVERGED, DIVERGED, GO, IC, IE, IS, ITH, IW, IX, IY,
                      LANES, MET_DROPPED, MET_DT_USED, MET_EFFORT, MET_FINAL_ERR_NORM, MET_FINAL_RADIUS_ERROR,
@@ -37,6 +38,7 @@ from .layout import (B_K1, B_K2, B_K3, B_Y, B_YOLD, B_YS, CONVERGED, DIVERGED, G
                      R_WN, R_WSUM, R_XT, R_YT, REC_COS, REC_S, REC_SIN, REC_TARGET_X, REC_TARGET_Y, REC_THETA,
                      REC_U, REC_W, REC_X, REC_Y, REC_ZHAT1, REC_ZHAT2, REC_ZHAT3, STEP_LIMIT, STEP_UNSTABLE, at,
                      ring_row, state_row)
+from .layout import MET_VINFO, MET_VX_EST, MET_VY_EST, REC_VINFO, REC_VX_EST, REC_VY_EST
 from .rhs import rhs, tick_update
 from .tuples import axpy, finite, load, rk4_sum, store
 
@@ -284,6 +286,10 @@ def _record(l, W, a, zeros, t, tk, ek, rec):
     rec[i, j, REC_S] = rho2 if W[at(R_SP + sensor.I_CONTINUOUS, l)] > 0.5 else W[at(R_SHELD, l)]
     rec[i, j, REC_COS] = y[IC]
     rec[i, j, REC_SIN] = y[IS]
+    vx, vy, vinfo = velocity_record(ek, y[IE:], y[IC], y[IS])
+    rec[i, j, REC_VX_EST] = vx
+    rec[i, j, REC_VY_EST] = vy
+    rec[i, j, REC_VINFO] = vinfo
     W[at(R_REC, l)] = j + 1
     W[at(R_NEXT_REC, l)] += a.stride
 
@@ -311,6 +317,10 @@ def _finish(l, W, a, zeros, t, code, row_y, ek, ns, met, status):
         y = load(W, at(row_y, l), LANES, width, zeros)
         z1, z2, z3 = observers.estimate(ek, _col(W, R_EP, observers.N_PARAMS, l), y[IE:], rho2, xt, yt)
         met[i, MET_FINAL_ERR_NORM] = math.sqrt((z1 - rho2) ** 2 + (z2 - xt) ** 2 + (z3 - yt) ** 2)
+        vx, vy, vinfo = velocity_record(ek, y[IE:], y[IC], y[IS])
+        met[i, MET_VX_EST] = vx
+        met[i, MET_VY_EST] = vy
+        met[i, MET_VINFO] = vinfo
     met[i, MET_MAX_ABS_U] = W[at(R_MAXU, l)]
     met[i, MET_SIGN_CHANGES] = W[at(R_NSIGN, l)]
     met[i, MET_SATURATED_TIME] = W[at(R_SAT, l)]

@@ -74,19 +74,21 @@ STATUS = {int(s): s.label for s in Status}
 #: exceeds it is flagged ``step_unstable``.
 STEP_LIMIT = 2.6155876920288557
 
+#: the last three: a moving-target observer's estimated target velocity (world axes, normalised) and
+#: its velocity information (:func:`loiter.guidance.relative.velocity_record`; NaN for other observers)
 REC_FIELDS = ("x", "y", "theta", "w", "target_x", "target_y", "zhat1", "zhat2", "zhat3", "u", "s",
-              "cos_theta", "sin_theta")
+              "cos_theta", "sin_theta", "target_vx_est", "target_vy_est", "velocity_information")
 N_REC = len(REC_FIELDS)
 (REC_X, REC_Y, REC_THETA, REC_W, REC_TARGET_X, REC_TARGET_Y, REC_ZHAT1, REC_ZHAT2, REC_ZHAT3, REC_U, REC_S,
- REC_COS, REC_SIN) = range(N_REC)
+ REC_COS, REC_SIN, REC_VX_EST, REC_VY_EST, REC_VINFO) = range(N_REC)
 MET_FIELDS = ("settle_time", "final_radius_error", "final_reduced_distance", "final_err_norm",
               "max_abs_u", "sign_changes", "saturated_time", "effort", "dropped", "outliers",
               "steady_mean_abs_radius_error", "steady_max_abs_radius_error", "t_end", "max_stiffness_dt",
-              "dt_used")
+              "dt_used", "final_target_vx_est", "final_target_vy_est", "final_velocity_information")
 N_MET = len(MET_FIELDS)
 (MET_SETTLE_TIME, MET_FINAL_RADIUS_ERROR, MET_FINAL_REDUCED_DISTANCE, MET_FINAL_ERR_NORM, MET_MAX_ABS_U,
  MET_SIGN_CHANGES, MET_SATURATED_TIME, MET_EFFORT, MET_DROPPED, MET_OUTLIERS, MET_STEADY_MEAN, MET_STEADY_MAX,
- MET_T_END, MET_MAX_STIFFNESS_DT, MET_DT_USED) = range(N_MET)
+ MET_T_END, MET_MAX_STIFFNESS_DT, MET_DT_USED, MET_VX_EST, MET_VY_EST, MET_VINFO) = range(N_MET)
 
 #: runs integrated side by side by one thread: a group's active runs sit in lanes, the time loop is
 #: outside and the loop over lanes inside, so that the compiler vectorises across runs

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import observers, sensor, vehicle
+from ..guidance.relative import velocity_record
 from ..targets import target_state
 from .layout import IC, IE, IS, ITH, IW, IX, IY, N_REC, RunArgs
 from .rhs import derivative, tick_update
@@ -52,7 +53,8 @@ def run_reference(a: RunArgs, i: int, rtol=1e-10, atol=1e-12, method="DOP853", d
         z = observers.estimate(ek, ep, yy[IE:], rho2, xt, yt)
         umax = veh[vehicle.I_UMAX]
         w = yy[IW] if veh[vehicle.I_TAU] > 0 else min(max(u, -umax), umax)
-        rec[j] = (yy[IX], yy[IY], yy[ITH], w, xT, yT, *z, u, rho2 if continuous else s_held, yy[IC], yy[IS])
+        rec[j] = (yy[IX], yy[IY], yy[ITH], w, xT, yT, *z, u, rho2 if continuous else s_held, yy[IC], yy[IS],
+                  *velocity_record(ek, yy[IE:], yy[IC], yy[IS]))
 
     def rhs(t, yy):
         out = np.empty(ns)

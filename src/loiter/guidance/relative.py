@@ -85,6 +85,19 @@ def weave(p_obs, info, z1, t, umax):
     return 0.0
 
 
+@jit
+def trusted_velocity(w1, w2, info, trust):
+    """The estimated target velocity the guidance acts on: ``(w~1, w~2)`` scaled by
+    ``min(1, info / trust)`` (``trust = 0``: in full). While the velocity is poorly observed the
+    estimate can be far off (the lift's ``w`` is unobservable in straight flight); acting on it in
+    full bends the approach towards a wrong relative path, while the fixed-target law (``w = 0``)
+    still closes the range. The scale grows with the information as the turns make ``w`` observable."""
+    if trust > 0.0 and info < trust:
+        c = max(info, 0.0) / trust
+        return w1 * c, w2 * c
+    return w1, w2
+
+
 # --- the engine's hook: the law's command for a moving-target observer ----------------------------
 
 def is_relative(ek):
@@ -98,7 +111,8 @@ def relative_inputs(ek, ep, e, z2, z3):
     ``(z2, z3, 1.0)`` for every other observer. The engine then calls the law itself on them (so that a
     custom law is bound in one place) and finishes with :func:`relative_output`."""
     if is_relative(ek):
-        xr, yr, _, f = relative_frame(z2, z3, e[3], e[4], ep[mt.P_WMAX])
+        w1, w2 = trusted_velocity(e[3], e[4], mt.velocity_information(ek, e), ep[mt.P_TRUST])
+        xr, yr, _, f = relative_frame(z2, z3, w1, w2, ep[mt.P_WMAX])
         return xr, yr, f
     return z2, z3, 1.0
 
@@ -147,10 +161,24 @@ def _relative_inputs(ek, ep, e, z2, z3):
     """Compiled per state width: a state too short for a moving-target observer never needs the
     relative frame (``is_relative`` is false for every observer that fits it)."""
     width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
-    if width >= mt.n_total(7):
+    if width >= mt.n_total(11):
         def impl(ek, ep, e, z2, z3):
             if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
-                xr, yr, _, f = relative_frame(z2, z3, e[3], e[4], ep[mt.P_WMAX])
+                w1, w2 = e[3], e[4]
+                if ep[mt.P_TRUST] > 0.0:
+                    info = (K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY
+                            else K.velocity_information_cv_body(e))
+                    w1, w2 = trusted_velocity(w1, w2, info, ep[mt.P_TRUST])
+                xr, yr, _, f = relative_frame(z2, z3, w1, w2, ep[mt.P_WMAX])
+                return xr, yr, f
+            return z2, z3, 1.0
+    elif width >= mt.n_total(7):
+        def impl(ek, ep, e, z2, z3):
+            if ek == mt.MT_CV_BODY:
+                w1, w2 = e[3], e[4]
+                if ep[mt.P_TRUST] > 0.0:
+                    w1, w2 = trusted_velocity(w1, w2, K.velocity_information_cv_body(e), ep[mt.P_TRUST])
+                xr, yr, _, f = relative_frame(z2, z3, w1, w2, ep[mt.P_WMAX])
                 return xr, yr, f
             return z2, z3, 1.0
     else:
@@ -181,5 +209,41 @@ def _relative_output(ek, ep, e, lp, k, f, z1, t):
     else:
         def impl(ek, ep, e, lp, k, f, z1, t):
             return k
+
+    return impl
+
+
+# --- what the engine records of the estimated target motion ---------------------------------------
+
+def velocity_record(ek, e, ch, sh):
+    """``(vx, vy, info)``: the estimated target velocity in world axes (normalised by the airspeed;
+    the body-frame estimate ``(w~1, w~2)`` rotated by the heading ``ch, sh``) and its observability
+    measure :func:`loiter.observers.moving_target.velocity_information`, for a body-frame
+    moving-target observer ``ek``; NaN for every other observer (which estimates no target motion)."""
+    if is_relative(ek):
+        w1, w2 = e[3], e[4]
+        return ch * w1 - sh * w2, sh * w1 + ch * w2, mt.velocity_information(ek, e)
+    return math.nan, math.nan, math.nan
+
+
+@overload(velocity_record, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
+def _velocity_record(ek, e, ch, sh):
+    """Compiled per state width, as :func:`relative_output` (a narrower state holds no such observer)."""
+    width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
+    n_cv, n_ca = mt.n_total(7), mt.n_total(11)
+    if width >= n_ca:
+        def impl(ek, e, ch, sh):
+            if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
+                info = K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY else K.velocity_information_cv_body(e)
+                return ch * e[3] - sh * e[4], sh * e[3] + ch * e[4], info
+            return math.nan, math.nan, math.nan
+    elif width >= n_cv:
+        def impl(ek, e, ch, sh):
+            if ek == mt.MT_CV_BODY:
+                return ch * e[3] - sh * e[4], sh * e[3] + ch * e[4], K.velocity_information_cv_body(e)
+            return math.nan, math.nan, math.nan
+    else:
+        def impl(ek, e, ch, sh):
+            return math.nan, math.nan, math.nan
 
     return impl

@@ -73,7 +73,7 @@ MODEL_OF_KIND = {MT_CV_BODY: "cv_body", MT_CV_WORLD: "cv_world", MT_CA_BODY: "ca
 #: lifted states per target model
 N_LIFT = {"constant_velocity": 7, "constant_acceleration": 11}
 #: columns of the packed parameter row
-P_THETA, P_FLOOR_RATE, P_CONTINUOUS, P_GATE, P_WEAVE_A, P_WEAVE_W, P_WEAVE_BELOW, P_WMAX = range(8)
+P_THETA, P_FLOOR_RATE, P_CONTINUOUS, P_GATE, P_WEAVE_A, P_WEAVE_W, P_WEAVE_BELOW, P_WMAX, P_TRUST = range(9)
 
 
 def n_total(n: int) -> int:
@@ -128,6 +128,11 @@ class MovingTargetObserver(Frozen):
         Its period (R/v).
     weave_below : float ≥ 0
         The weave is flown while the velocity information is below this.
+    velocity_trust : float ≥ 0
+        The velocity information from which the guidance acts on the estimated target velocity in
+        full; below it the estimate is scaled by ``info / velocity_trust`` (a poorly known velocity
+        is flown as a fixed target, :func:`loiter.guidance.relative.trusted_velocity`; 0: always in
+        full, plain certainty equivalence).
     """
 
     kind: Literal["moving_target"] = "moving_target"
@@ -142,6 +147,7 @@ class MovingTargetObserver(Frozen):
     weave_amplitude: float = Field(0.5, ge=0.0, le=1.0)
     weave_period: float = Field(2.0, gt=0.0, allow_inf_nan=False)
     weave_below: float = Field(1.0, ge=0.0, allow_inf_nan=False)
+    velocity_trust: float = Field(0.0, ge=0.0, allow_inf_nan=False)
 
 
     @property
@@ -191,6 +197,7 @@ class MovingTargetObserver(Frozen):
         p[P_WEAVE_W] = 2.0 * math.pi / self.weave_period
         p[P_WEAVE_BELOW] = self.weave_below
         p[P_WMAX] = self.w_max
+        p[P_TRUST] = self.velocity_trust
         return self.code, p
 
     def initial_state(self, zhat0: np.ndarray, theta0: np.ndarray | float = 0.0) -> np.ndarray:

@@ -23,11 +23,12 @@ from .basin import BasinProduct
 from .disturbance import DisturbanceProduct
 from .flights import FlightsProduct
 from .linearisation import LinearisationProduct
+from .moving_target import MovingTargetProduct
 from .synthesis import SynthesisProduct
 from .tables import CompareProduct, LawsProduct
 
 __all__ = ["PRODUCTS", "BasinProduct", "Claim", "CompareProduct", "Context", "DisturbanceProduct", "FlightsProduct",
-           "LawsProduct", "LinearisationProduct", "Numbers", "Product", "Section", "Step", "StepSkipped",
+           "LawsProduct", "LinearisationProduct", "MovingTargetProduct", "Numbers", "Product", "Section", "Step", "StepSkipped",
            "SynthesisProduct", "steps"]
 
 #: every product, in the order its steps run (a step may need an earlier step's files)
@@ -39,6 +40,7 @@ PRODUCTS: tuple[type[Product], ...] = (
     DisturbanceProduct,
     LawsProduct,
     CompareProduct,
+    MovingTargetProduct,
 )
 
 

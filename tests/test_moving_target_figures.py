@@ -1,0 +1,208 @@
+"""The moving-target observer in every tool: the engine's record of the estimated target motion and
+its observability measure, the comparison's rows and per-run metrics, the reproduce product's
+numbers, and (slow) the figures of docs/moving-target.md at the full suite sizes."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+import loiter
+from loiter import Scenario
+from loiter.analysis.compare import compare_document, format_markdown, run_compare
+from loiter.analysis.compare_suite import default_suite_path
+from loiter.products.moving_target import SPEEDS, error_curves, moving_target_flights, velocity_numbers
+
+#: the compare suite's vehicle and loiter radius
+SUITE_VEHICLE = {"speed": "50 mph", "bank_limit": "25 deg"}
+SUITE_OBSERVER = tomllib.loads(default_suite_path().read_text())["observers"]["moving_target"]
+
+
+def test_the_suite_ships_the_moving_target_rows_on_every_scenario():
+    """Nothing removed, new rows only: the observer joins the set of the laws of (x~, y~) (fast and
+    time-optimal), and the target-speed and wind cases exist with the range sensor too."""
+    suite = tomllib.loads(default_suite_path().read_text())
+    assert suite["observer_sets"]["estimate"][-1] == "moving_target"
+    assert suite["observers"]["moving_target"]["kind"] == "moving_target"
+    names = [s["name"] for s in suite["scenarios"]]
+    for name in ("far", "inside", "tight-radius", "range-sensor", "target-0.1", "target-0.2", "target-0.3",
+                 "wind-0.2", "target-0.1-sensor", "target-0.2-sensor", "target-0.3-sensor", "wind-0.2-sensor"):
+        assert name in names
+
+
+def _straight_then_loiter():
+    """A fixed target 8 R ahead, the drone heading at it, no weave: the fast law on the poor early
+    estimate wanders, flies a straight leg into the circle, then the loiter turns."""
+    ob = {**SUITE_OBSERVER, "weave_amplitude": 0.0}
+    return Scenario().replace(vehicle=SUITE_VEHICLE, observer=ob, guidance={"law": "fast", "radius": "200 m"},
+                              **{"initial.position": [[-1600.0, 0.0]], "initial.heading": [0.0],
+                                 "run.horizon": "400 s", "run.dt": "0.025 s", "run.stride": 40})
+
+
+def _longest_run(mask):
+    """``(first, last)`` sample of the longest run of consecutive True."""
+    best, start = (0, -1), None
+    for k, m in enumerate(np.append(mask, False)):
+        if m and start is None:
+            start = k
+        elif not m and start is not None:
+            if k - 1 - start > best[1] - best[0]:
+                best = (start, k - 1)
+            start = None
+    return best
+
+
+def test_velocity_information_is_recorded_and_collapses_in_straight_flight_and_recovers_in_turns():
+    """The engine records the observer's velocity information (λmin of the marginal information on
+    the target velocity). On the straight leg before the capture (|turn rate| < 5 % of the loiter
+    rate, here about 16 s) the measurement adds nothing in the velocity's direction: the information
+    decays, by at least half the forgetting rate θ (``S' = -θ S + ...``); in the loiter's turns it
+    recovers to several times the value the straight leg ended on. The final value is the run's metric."""
+    sc = _straight_then_loiter()
+    theta, T = sc.observer.theta, sc.normalisation().time
+    ds = loiter.simulate(sc)
+    info, w, t = ds["velocity_information"].values[0], np.abs(ds["w"].values[0]), ds["time"].values
+    a, b = _longest_run((w < 0.05) & (t > 100.0))
+    assert t[b] - t[a] > 10.0
+    assert np.all(np.diff(info[a:b + 1]) < 0)
+    assert info[b] / info[a] < math.exp(-0.5 * theta * (t[b] - t[a]) / T)
+    loiter_info = info[(t > t[b] + 60.0)]
+    assert np.median(loiter_info) > 3.0 * info[b]
+    assert ds["final_velocity_information"].values[0] == pytest.approx(info[-1], rel=0.05)
+    # the estimated target velocity (a fixed target: 0) is recorded, in m/s
+    assert abs(ds["target_vx_est"].values[0, -1]) < 0.05 and abs(ds["target_vy_est"].values[0, -1]) < 0.05
+
+
+def test_other_observers_record_no_target_motion():
+    ds = loiter.simulate(Scenario().replace(**{"run.horizon": 20.0}))
+    assert "velocity_information" not in ds
+    assert np.isnan(ds["final_velocity_information"].values).all()
+
+
+_SMALL_SUITE = """
+name = "compare"
+seed = 20240
+tolerance = 0.05
+capture_tolerance = 0.20
+radius = "200 m"
+[modes.full]
+starts = 32
+[modes.quick]
+starts = 2
+[base.vehicle]
+speed = "50 mph"
+bank_limit = "25 deg"
+[base.run]
+horizon = "1500 s"
+dt = "0.025 s"
+steady_revolutions = 3
+[starts.far]
+range = [5.0, 10.0]
+[observers]
+kalman_like = { kind = "kalman_like" }
+differentiator = { kind = "differentiator" }
+moving_target = %s
+[laws]
+sliding_mode = { observers = ["differentiator"] }
+fast = { observers = ["kalman_like", "moving_target"] }
+%s
+"""
+
+_SENSOR = """[scenarios.sections.sensor]
+kind = "range"
+rate = "10 Hz"
+noise_std = 2.0
+latency = 1
+dropout = 0.05
+"""
+
+
+def _suite(tmp_path, scenarios: str):
+    ob = "{ " + ", ".join(f"{k} = {v!r}" if isinstance(v, str) else f"{k} = {v}" for k, v in SUITE_OBSERVER.items()) + " }"
+    path = tmp_path / "suite.toml"
+    path.write_text(_SMALL_SUITE % (ob.replace("'", '"'), scenarios))
+    return path
+
+
+def test_compare_records_the_velocity_metrics_per_run_and_tabulates_them(tmp_path):
+    """Quick mode on the target at 0.3 v (exact range): the moving-target cells converge, their final
+    velocity error is small and their information large; the other observers' are NaN, and the
+    comparison's document gets the table of the estimated target motion."""
+    path = _suite(tmp_path, '[[scenarios]]\nname = "target-0.3"\nstarts = "far"\ntarget_speed = 0.3\n')
+    ds = run_compare(path, quick=True)
+    obs = list(ds["observer"].values)
+    i, j = obs.index("moving_target"), obs.index("kalman_like")
+    assert ds["summary_failed"].values[i] == 0.0
+    assert np.all(ds["final_velocity_error"].values[i] < 0.05)
+    assert np.all(ds["velocity_information"].values[i] > 1.0)
+    assert np.isnan(ds["velocity_information"].values[j]).all() and np.isnan(ds["summary_velocity_information"].values[j])
+    md = format_markdown(ds)
+    assert "The estimated target motion" in md
+    blocks = compare_document(ds).blocks
+    assert sum(b.kind == "table" for b in blocks) == 2
+
+
+def test_the_product_numbers_from_the_flights(tmp_path):
+    """The product's flights (quick: the first 2 of the suite's starts) converge, and its numbers say
+    what the recording says; the error curves pick the cells by name."""
+    fl, curves, paths = moving_target_flights(None, tmp_path, quick=True)
+    assert curves is None and [p.name for p in paths] == ["moving_target_flights.nc", "moving_target_velocity.png"]
+    n = velocity_numbers(fl)
+    assert n["runs"] == 2 and n["converged"] == 2
+    assert n["velocity_error_after_revolution_max_m_per_s"] < 0.1
+    assert n["info_straight_median"] < n["info_turning_median"]
+
+
+def test_error_curves_pick_the_best_baselines_that_converge():
+    import xarray as xr
+
+    cells = [("target-0.3", "smooth", "luenberger_a30", "range-only", 825.0, 1.0),
+             ("target-0.3", "tangent", "differentiator", "range-only", 0.5, 0.5),   # fails: not the best
+             ("target-0.3", "sliding_mode", "differentiator", "range-only", 1.4, 0.0),
+             ("target-0.3", "l1", "truth", "full-state", 0.4, 0.0),
+             ("target-0.3", "fast", "moving_target", "range-only", 1e-5, 0.0),
+             ("target-0.3-sensor", "fast", "moving_target", "range-only", 0.2, 0.0)]
+    ds = xr.Dataset({"summary_steady_mean_error": ("cell", [c[4] for c in cells]),
+                     "summary_failed": ("cell", [c[5] for c in cells])},
+                    coords={"scenario": ("cell", [c[0] for c in cells]), "law": ("cell", [c[1] for c in cells]),
+                            "observer": ("cell", [c[2] for c in cells]), "information": ("cell", [c[3] for c in cells])})
+    curves = error_curves(ds)
+    assert list(curves) == ["paper: smooth / luenberger_a30", "best range-only: sliding_mode / differentiator",
+                            "best full-state: l1 / truth", "fast / moving_target (exact range)",
+                            "fast / moving_target (10 Hz, 2 m range sensor)"]
+    assert curves["fast / moving_target (10 Hz, 2 m range sensor)"][-1] == 0.2
+    assert math.isnan(curves["fast / moving_target (10 Hz, 2 m range sensor)"][0])
+    assert len(curves["paper: smooth / luenberger_a30"]) == len(SPEEDS)
+
+
+# --- the figures of docs/moving-target.md, at the full suite sizes -------------------------------------
+
+@pytest.mark.slow
+def test_full_suite_figures_of_the_moving_target_observer(tmp_path):
+    """32 starts a cell, the suite's 10 Hz, 2 m range sensor (docs/moving-target.md, "Measured"): every
+    run converges, the steady error, the time at the turn limit, the median time to the 5 % band
+    against the best range-only baseline on the exact range (sliding mode on the super-twisting
+    differentiator, target-0.3), and the final velocity error."""
+    sc = "".join(f'[[scenarios]]\nname = "{n}"\nstarts = "far"\n{k} = {v}\n{_SENSOR}\n'
+                 for n, k, v in (("target-0.1-sensor", "target_speed", 0.1), ("target-0.2-sensor", "target_speed", 0.2),
+                                 ("target-0.3-sensor", "target_speed", 0.3), ("wind-0.2-sensor", "wind_speed", 0.2)))
+    sc += '[[scenarios]]\nname = "target-0.3"\nstarts = "far"\ntarget_speed = 0.3\n'
+    ds = run_compare(_suite(tmp_path, sc))
+    cell = {(str(s), str(law), str(o)): i for i, (s, law, o) in
+            enumerate(zip(ds["scenario"].values, ds["law"].values, ds["observer"].values))}
+    S = lambda f, key: float(ds[f"summary_{f}"].values[cell[key]])  # noqa: E731
+    expected = {"target-0.1-sensor": (0.20, 155.0), "target-0.2-sensor": (0.20, 158.0),
+                "target-0.3-sensor": (0.20, 157.0), "wind-0.2-sensor": (0.20, 158.0)}
+    for name, (err, t50) in expected.items():
+        key = (name, "fast", "moving_target")
+        assert S("failed", key) == 0.0, name
+        assert S("steady_mean_error", key) == pytest.approx(err, abs=0.02), name
+        assert S("saturated_fraction", key) < 0.10, name
+        assert S("settle_time_median", key) == pytest.approx(t50, abs=3.0), name
+        assert S("final_velocity_error", key) < 0.05, name
+    baseline = S("settle_time_median", ("target-0.3", "sliding_mode", "differentiator"))
+    assert baseline == pytest.approx(157.0, abs=1.0)
+    assert S("settle_time_median", ("target-0.3", "fast", "moving_target")) < baseline
