@@ -43,7 +43,9 @@ def test_default_suite_is_the_repo_file_and_parses():
     assert suite == compare.load_suite(SUITE) == compare.suite_from_dict(DATA)
     assert {"smooth", "sliding_mode", "tangent", "pd_like", "l1", "vector_field", "gvf"} <= set(suite.laws)
     assert [s.name for s in suite.scenarios] == ["far", "inside", "tight-radius", "range-sensor",
-                                                 "target-0.1", "target-0.2", "target-0.3", "wind-0.2"]
+                                                 "target-0.1", "target-0.2", "target-0.3", "wind-0.2",
+                                                 "target-0.1-sensor", "target-0.2-sensor", "target-0.3-sensor",
+                                                 "wind-0.2-sensor"]
     pairs = suite.pairs()
     # range-only laws with every range-only observer, full-state laws with the truth, the paper's
     # law with its observer at both gains and with every other observer

@@ -206,3 +206,71 @@ def test_full_suite_figures_of_the_moving_target_observer(tmp_path):
     baseline = S("settle_time_median", ("target-0.3", "sliding_mode", "differentiator"))
     assert baseline == pytest.approx(157.0, abs=1.0)
     assert S("settle_time_median", ("target-0.3", "fast", "moving_target")) < baseline
+
+
+_CIRCLE = """[[scenarios]]
+name = "target-circle-0.2"
+description = "Target on a circle of 500 m at 0.2 of the airspeed, the range sensor."
+starts = "far"
+[scenarios.sections.target]
+kind = "circle"
+radius = "500 m"
+speed = "4.4704 m/s"
+""" + _SENSOR
+
+
+@pytest.mark.slow
+def test_circling_target_with_the_acceleration_model_is_not_held_within_5_m(tmp_path):
+    """docs/moving-target.md, "The circling target": the target on a circle of 500 m at 0.2 v, 32
+    starts, the range sensor. The 7-state (constant-velocity) and the 11-state (constant-acceleration)
+    observers with the suite's settings: neither holds the 5 % band; the acceleration model halves the
+    steady error but leaves about 19 m (the figure asked for, 5 m, is not met)."""
+    path = _suite(tmp_path, _CIRCLE)
+    text = path.read_text()
+    ca = SUITE_OBSERVER | {"target_model": "constant_acceleration"}
+    ca_line = "{ " + ", ".join(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v}" for k, v in ca.items()) + " }"
+    text = text.replace("[laws]", f"moving_target_ca = {ca_line}\n[laws]")
+    text = text.replace('fast = { observers = ["kalman_like", "moving_target"] }',
+                        'fast = { observers = ["moving_target", "moving_target_ca"] }')
+    text = text.replace('sliding_mode = { observers = ["differentiator"] }\n', "")
+    path.write_text(text)
+    ds = run_compare(path)
+    obs = list(ds["observer"].values)
+    cv, ca_i = obs.index("moving_target"), obs.index("moving_target_ca")
+    err = ds["summary_steady_mean_error"].values
+    assert ds["summary_failed"].values[ca_i] == 1.0
+    assert ds["summary_capture_failed"].values[ca_i] == 0.0
+    assert err[ca_i] == pytest.approx(18.7, abs=1.0)
+    assert err[cv] == pytest.approx(39.1, abs=2.0)
+
+
+@pytest.mark.slow
+def test_the_design_variants_on_the_hardest_cell(tmp_path):
+    """docs/moving-target.md, "Where the time to the band went": target-0.3-sensor, fast, 32 starts,
+    the first design against the excitation at the turn limit and the weak prior (t50, t90 of the
+    5 % band and t50 of the 20 % band, in s)."""
+    variants = {
+        "first": ({}, (186, 415, 177)),
+        "a1T4": ({"weave_amplitude": 1.0, "weave_period": 4.0}, (168, 256, 149)),
+        "a1T4s0": ({"weave_amplitude": 1.0, "weave_period": 4.0, "s0": 0.01}, (162, 243, 140)),
+        "a1T4s0b2": ({"weave_amplitude": 1.0, "weave_period": 4.0, "s0": 0.01, "weave_below": 2.0}, (158, 205, 138)),
+        "suite": ({k: v for k, v in SUITE_OBSERVER.items() if k != "kind"}, (157, 209, 138)),
+        "trust": ({"weave_amplitude": 1.0, "weave_period": 4.0, "s0": 0.01, "weave_below": 2.0,
+                   "velocity_trust": 1.0}, (166, 242, 150)),
+    }
+    lines = "".join(f'{name} = {{ kind = "moving_target"' + "".join(f", {k} = {v}" for k, v in over.items()) + " }\n"
+                    for name, (over, _) in variants.items())
+    path = _suite(tmp_path, '[[scenarios]]\nname = "target-0.3-sensor"\nstarts = "far"\ntarget_speed = 0.3\n' + _SENSOR)
+    text = path.read_text().replace("[laws]", lines + "[laws]")
+    text = text.replace('fast = { observers = ["kalman_like", "moving_target"] }',
+                        "fast = { observers = [" + ", ".join(f'"{n}"' for n in variants) + "] }")
+    text = text.replace('sliding_mode = { observers = ["differentiator"] }\n', "")
+    path.write_text(text)
+    ds = run_compare(path)
+    obs = list(ds["observer"].values)
+    for name, (_, (t50, t90, c50)) in variants.items():
+        i = obs.index(name)
+        assert ds["summary_failed"].values[i] == 0.0, name
+        assert ds["summary_settle_time_median"].values[i] == pytest.approx(t50, abs=1.0), name
+        assert ds["summary_settle_time_p90"].values[i] == pytest.approx(t90, abs=1.0), name
+        assert ds["summary_capture_time_median"].values[i] == pytest.approx(c50, abs=1.0), name
