@@ -181,8 +181,11 @@ def test_markdown_and_csv_columns(quick, tmp_path):
     assert md.count(header) == len(suite.scenarios)
     for s in suite.scenarios:
         assert f"### {s.name}\n" in md
-    rows = [ln for ln in md.splitlines() if ln.startswith("| ") and not ln.startswith("| law ")]
+    cells_md, motion_md = md.split("### The estimated target motion\n")  # then the moving-target cells' table
+    rows = [ln for ln in cells_md.splitlines() if ln.startswith("| ") and not ln.startswith("| law ")]
     assert len(rows) == quick.sizes["cell"]
+    motion = [ln for ln in motion_md.splitlines() if ln.startswith("| ") and not ln.startswith("| scenario ")]
+    assert len(motion) == int(np.sum(quick.observer.values == "moving_target"))
     assert all(ln.count("|") == header.count("|") for ln in rows)
     assert "| l1 | truth (full state) | 0.00 |" in md
 

@@ -137,7 +137,7 @@ for name, got in (("generic", generic), ("fixed", fixed)):
     for x, y in zip(ref, got):
         assert np.array_equal(x, y, equal_nan=True), name
 assert set(ref[2]) <= {engine.CONVERGED, engine.NOT_CONVERGED}, ref[2]
-assert np.isfinite(ref[0][:, -1]).all() and np.ptp(ref[0][:, -1, 0]) > 0  # the runs flew, apart
+assert np.isfinite(ref[0][:, -1, :engine.REC_FIELDS.index('target_vx_est')]).all() and np.ptp(ref[0][:, -1, 0]) > 0  # the runs flew, apart
 try:
     fly(engine.kernel(a15.tk, a15.ek, a15.lk, 0, fixed_kinds=False), a41)
 except ValueError as exc:

@@ -59,7 +59,8 @@ def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
         last_out, stays = settled(t[: last + 1], on_loiter(rad, yt[i, : last + 1], pre.sigma, pre.tol), pre.hold)
         t_end = t[last]
         if last < n_rec - 1:
-            status[i] = layout.DIVERGED if np.isfinite(rec[i, last]).all() and rho[-1] > 1 else layout.NON_FINITE
+            status[i] = (layout.DIVERGED if np.isfinite(rec[i, last, :layout.REC_VX_EST]).all() and rho[-1] > 1
+                         else layout.NON_FINITE)  # the moving-target fields are NaN for other observers
         elif stays:
             status[i] = layout.CONVERGED
         ui = u[i, :last]
