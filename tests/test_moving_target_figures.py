@@ -279,3 +279,17 @@ def test_the_design_variants_on_the_hardest_cell(tmp_path):
         assert ds["summary_settle_time_median"].values[i] == pytest.approx(t50, abs=1.0), name
         assert ds["summary_settle_time_p90"].values[i] == pytest.approx(t90, abs=1.0), name
         assert ds["summary_capture_time_median"].values[i] == pytest.approx(c50, abs=1.0), name
+
+
+@pytest.mark.slow
+def test_the_velocity_estimate_one_revolution_after_capture_at_full_size(tmp_path):
+    """docs/moving-target.md: the product's flights of target-0.3-sensor / fast / moving_target from the
+    suite's 32 starts (each as its run of the comparison's cell: the same noise)."""
+    fl, _, _ = moving_target_flights(None, tmp_path, quick=False)
+    n = velocity_numbers(fl)
+    assert n["runs"] == 32 and n["converged"] == 32
+    assert n["velocity_error_after_revolution_median_m_per_s"] == pytest.approx(0.025, abs=0.002)
+    assert n["velocity_error_after_revolution_max_m_per_s"] == pytest.approx(0.172, abs=0.005)
+    assert n["velocity_error_final_max_m_per_s"] == pytest.approx(0.017, abs=0.001)
+    assert n["info_straight_median"] == pytest.approx(0.28, abs=0.01)
+    assert n["info_turning_median"] == pytest.approx(5.1, abs=0.05)

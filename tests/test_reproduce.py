@@ -106,8 +106,8 @@ def test_every_step_recorded_with_command_params_time_outputs(run):
         for rel in s["outputs"]:
             assert (out / rel).is_file(), rel
     ok = {s["name"] for s in m["steps"] if s["status"] == "ok"}
-    assert ok == set(STEP_NAMES) - {"compare"}
-    assert m["failed_steps"] == [] and m["skipped_steps"] == ["compare"]
+    assert ok == set(STEP_NAMES) - {"compare", "moving_target"}  # moving_target needs the comparison's module
+    assert m["failed_steps"] == [] and m["skipped_steps"] == ["compare", "moving_target"]
     # progress: a start and an end line per step
     assert sum("running" in ln for ln in lines) == len(STEP_NAMES)
 

@@ -93,7 +93,6 @@ def moving_target_flights(suite_path, out_dir: str | Path, *, quick: bool = Fals
     ``compare_nc``, ``moving_target_error.png``. Returns ``(flights dataset, curves or None, paths)``."""
     import xarray as xr
 
-    from .. import simulate
     from ..analysis import compare as cmp
     from ..analysis.compare_suite import _load, default_suite_path
     from ..figures.moving_target import plot_error_curves, plot_velocity
@@ -115,7 +114,7 @@ def moving_target_flights(suite_path, out_dir: str | Path, *, quick: bool = Fals
         tv = (entry.target_speed * v * math.cos(direction[i]), entry.target_speed * v * math.sin(direction[i]))
         si = sc.replace(**{"initial.position": [[xt0[i] * R, yt0[i] * R]], "initial.heading": [0.0],
                            "target": {"kind": "constant_velocity", "velocity": list(tv)}, "run.stride": stride})
-        ds = simulate(si)
+        ds = _fly(si, i)
         keep = ["x", "y", "target_x", "target_y", "circle_dist", "w", "target_vx_est", "target_vy_est",
                 "velocity_information", "settle_time", "status"]
         d = ds[keep].isel(run=0).drop_vars("run")
@@ -137,6 +136,31 @@ def moving_target_flights(suite_path, out_dir: str | Path, *, quick: bool = Fals
         fig = plot_error_curves(curves, [s[0] for s in SPEEDS], R)
         paths.append(atomic_write(out / "moving_target_error.png", lambda tmp: fig.savefig(tmp, dpi=110)))
     return fl, curves, paths
+
+
+def _fly(sc, run_id: int):
+    """:func:`loiter.simulate` of the scenario's one start as run ``run_id`` of the batch (its id keys
+    the sensor's noise and dropouts: the same draws as that run of the comparison's cell)."""
+    from .. import _kernels, engine
+    from ..results import build_dataset
+    from ..simulate import Prepared, rerun_step_unstable
+
+    pre = Prepared(sc)
+    ids = np.array([run_id], dtype=np.int64)
+    n_rec = pre.n_steps // pre.stride + 1
+    rec, met = np.full((1, n_rec, engine.N_REC), np.nan), np.full((1, engine.N_MET), np.nan)
+    status = np.zeros(1, np.int8)
+    kernel = _kernels.choose(pre.tk, pre.ek, pre.lk, pre.n_steps, (pre.args(pre.y0, ids), rec, met, status),
+                             width=pre.width)
+    kernel(pre.args(pre.y0, ids), rec, met, status)
+
+    def rerun(p, sub):
+        r, m, st = rec[sub], met[sub], status[sub]
+        kernel(p.args(pre.y0[sub], ids[sub]), r, m, st)
+        rec[sub], met[sub], status[sub] = r, m, st
+
+    rerun_step_unstable(pre, status, rerun, sc.name)
+    return build_dataset(sc, pre, rec, met, status, "rk4")
 
 
 def _umax_ratio(sc) -> float:
@@ -179,6 +203,9 @@ def _step(ctx: Context, rec: dict) -> MovingTargetNumbers:
     rec["command"] = py_command(code)
     rec["params"] = {"suite_path": None, "cell": [SCENARIO, LAW, OBSERVER], "quick": quick, "record_s": RECORD_S}
     rec["seeds"] = {"note": "the suite's own seed (the starts of its far set)"}
+    from .tables import _optional_module
+
+    _optional_module("loiter.analysis.compare")  # the suite's starts and its dataset: skipped without it
     nc = ctx.out / "compare" / "compare.nc"
     fl, curves, paths = moving_target_flights(None, ctx.out / "moving_target", quick=quick,
                                               compare_nc=nc if nc.is_file() else None)
@@ -203,7 +230,7 @@ _SECTION = """
 {{ page.step_table("moving_target", "moving_target_error", None, 3) }}
 {% endif %}
 {{ page.img(page.output("moving_target", "_velocity.png"), "estimated target velocity against the truth") }}
-<p>The suite's cell target-0.3-sensor / fast / moving_target flown again from its {{ n.runs }} starts with a recording: {{ n.converged }} of {{ n.runs }} runs converge (median settle time {{ n.settle_time_median_s | fmt }} s); one revolution ({{ n.revolution_s | fmt }} s) after the settle time the estimated target velocity is within {{ n.velocity_error_after_revolution_max_m_per_s | fmt(3) }} m/s of the truth in the worst run (median {{ n.velocity_error_after_revolution_median_m_per_s | fmt(3) }} m/s), at the end within {{ n.velocity_error_final_max_m_per_s | fmt(3) }} m/s. The velocity information is {{ n.info_straight_median | fmt(3) }} (median) on straight flight and {{ n.info_turning_median | fmt(3) }} in turns: straight flight leaves the target's velocity unobservable.</p>
+<p>The suite's cell target-0.3-sensor / fast / moving_target flown again from its {{ n.runs }} starts with a recording: {{ n.converged }} of {{ n.runs }} runs converge (median settle time {{ n.settle_time_median_s | fmt }} s); one revolution ({{ n.revolution_s | fmt }} s) after the settle time the estimated target velocity is within {{ n.velocity_error_after_revolution_max_m_per_s | fmt(2) }} m/s of the truth in the worst run (median {{ n.velocity_error_after_revolution_median_m_per_s | fmt(2) }} m/s), at the end within {{ n.velocity_error_final_max_m_per_s | fmt(3) }} m/s. The velocity information is {{ n.info_straight_median | fmt(2) }} (median) on straight flight and {{ n.info_turning_median | fmt(2) }} in turns: straight flight leaves the target's velocity unobservable.</p>
 {{ page.command("moving_target") }}
 {% endif %}
 </section>
