@@ -14,7 +14,12 @@ import loiter
 from loiter import Scenario
 from loiter.analysis.compare import compare_document, format_markdown, run_compare
 from loiter.analysis.compare_suite import default_suite_path
-from loiter.products.moving_target import SPEEDS, error_curves, moving_target_flights, velocity_numbers
+from loiter.products.moving_target import (
+    SPEEDS,
+    error_curves,
+    moving_target_flights,
+    velocity_numbers,
+)
 
 #: the compare suite's vehicle and loiter radius
 SUITE_VEHICLE = {"speed": "50 mph", "bank_limit": "25 deg"}
@@ -193,7 +198,7 @@ def test_full_suite_figures_of_the_moving_target_observer(tmp_path):
     ds = run_compare(_suite(tmp_path, sc))
     cell = {(str(s), str(law), str(o)): i for i, (s, law, o) in
             enumerate(zip(ds["scenario"].values, ds["law"].values, ds["observer"].values))}
-    S = lambda f, key: float(ds[f"summary_{f}"].values[cell[key]])  # noqa: E731
+    S = lambda f, key: float(ds[f"summary_{f}"].values[cell[key]])
     # (steady mean error [m], t50, t90 [s], velocity information at the end)
     expected = {"target-0.1-sensor": (0.20, 160.0, 194.0, 5.91), "target-0.2-sensor": (0.20, 166.0, 192.0, 5.16),
                 "target-0.3-sensor": (0.20, 157.0, 209.0, 5.23), "wind-0.2-sensor": (0.20, 166.0, 192.0, 5.16)}

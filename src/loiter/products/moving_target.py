@@ -19,7 +19,16 @@ from pathlib import Path
 import numpy as np
 
 from .._io import atomic_write
-from ._base import Context, Numbers, Product, Section, Step, StepSkipped, Table, py_command
+from ._base import (
+    Context,
+    Numbers,
+    Product,
+    Section,
+    Step,
+    StepSkipped,
+    Table,
+    py_command,
+)
 
 __all__ = ["MovingTargetNumbers", "MovingTargetProduct", "error_curves", "moving_target_flights",
            "velocity_numbers"]
@@ -185,7 +194,7 @@ def velocity_numbers(fl) -> dict:
     w = np.abs(fl["w"].values)
     info = fl["velocity_information"].values
     straight, turning = info[w < 0.05], info[w > 0.5]
-    med = lambda a: float(np.median(a)) if a.size else math.nan  # noqa: E731
+    med = lambda a: float(np.median(a)) if a.size else math.nan
     return {"runs": int(fl.sizes["run"]), "converged": int(ok.sum()),
             "settle_time_median_s": med(np.where(ok, settle, np.inf)) if ok.sum() * 2 > ok.size else math.inf,
             "revolution_s": rev,
