@@ -8,7 +8,7 @@ import re
 from loiter.report import render_report
 from loiter.reproduce import STEP_NAMES, Settings, sizes_summary, step_sizes
 
-SIZED = ("figure1", "hjb", "animation", "basin", "linearize", "disturbance", "laws", "compare")
+SIZED = ("figure1", "hjb", "animation", "basin", "linearize", "disturbance", "laws", "compare", "moving_target")
 
 
 def test_quick_and_full_sizes():
