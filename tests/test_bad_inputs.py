@@ -404,7 +404,7 @@ def test_the_memory_check_is_in_the_library():
         loiter.simulate(sc)
     msg = str(info.value)
     assert msg.startswith("run.horizon: recording 1 run(s) x 2e+12 samples (horizon 1e+12 s, dt 0.05 s, "
-                          "a sample every run.stride = 10 steps) needs 451.1 TiB of memory, more than the limit of ")
+                          "a sample every run.stride = 10 steps) needs 494.8 TiB of memory, more than the limit of ")
     assert "(0.5 of the physical memory); record fewer samples (run.stride >= " in msg
     # the suggested stride is enough: with it, the recording fits
     from loiter.simulate import Prepared, check_recording

@@ -172,7 +172,8 @@ def fly(sc, i: int = 0, aircraft=None) -> dict:
             _, north, east, alt, roll, pitch, heading, airspeed, psidot = read()
     rec = np.full((n_rec, engine.N_REC), np.nan)
     extra = np.full((len(EXTRA), n_rec), np.nan)
-    rec[:len(rows)] = rows
+    if rows:  # the kinematic columns; the moving-target ones stay NaN (no such observer here)
+        rec[:len(rows), :len(rows[0])] = rows
     extra[:, :len(xrows)] = np.array(xrows).T
     if blank:
         rec[len(rows) - 1] = np.nan
