@@ -43,7 +43,9 @@ def test_default_suite_is_the_repo_file_and_parses():
     assert suite == compare.load_suite(SUITE) == compare.suite_from_dict(DATA)
     assert {"smooth", "sliding_mode", "tangent", "pd_like", "l1", "vector_field", "gvf"} <= set(suite.laws)
     assert [s.name for s in suite.scenarios] == ["far", "inside", "tight-radius", "range-sensor",
-                                                 "target-0.1", "target-0.2", "target-0.3", "wind-0.2"]
+                                                 "target-0.1", "target-0.2", "target-0.3", "wind-0.2",
+                                                 "target-0.1-sensor", "target-0.2-sensor", "target-0.3-sensor",
+                                                 "wind-0.2-sensor"]
     pairs = suite.pairs()
     # range-only laws with every range-only observer, full-state laws with the truth, the paper's
     # law with its observer at both gains and with every other observer
@@ -179,8 +181,11 @@ def test_markdown_and_csv_columns(quick, tmp_path):
     assert md.count(header) == len(suite.scenarios)
     for s in suite.scenarios:
         assert f"### {s.name}\n" in md
-    rows = [ln for ln in md.splitlines() if ln.startswith("| ") and not ln.startswith("| law ")]
+    cells_md, motion_md = md.split("### The estimated target motion\n")  # then the moving-target cells' table
+    rows = [ln for ln in cells_md.splitlines() if ln.startswith("| ") and not ln.startswith("| law ")]
     assert len(rows) == quick.sizes["cell"]
+    motion = [ln for ln in motion_md.splitlines() if ln.startswith("| ") and not ln.startswith("| scenario ")]
+    assert len(motion) == int(np.sum(quick.observer.values == "moving_target"))
     assert all(ln.count("|") == header.count("|") for ln in rows)
     assert "| l1 | truth (full state) | 0.00 |" in md
 

@@ -61,7 +61,8 @@ def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
         last_out, stays = settled(t[: last + 1], on_loiter(rad, yt[i, : last + 1], pre.sigma, pre.tol), pre.hold)
         t_end = t[last]
         if last < n_rec - 1:
-            status[i] = layout.DIVERGED if np.isfinite(rec[i, last]).all() and rho[-1] > 1 else layout.NON_FINITE
+            status[i] = (layout.DIVERGED if np.isfinite(rec[i, last, :layout.REC_VX_EST]).all() and rho[-1] > 1
+                         else layout.NON_FINITE)  # the moving-target fields are NaN for other observers
         elif stays:
             status[i] = layout.CONVERGED
         ui = u[i, :last]
@@ -75,7 +76,8 @@ def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
                   dt_rec * np.count_nonzero(np.abs(ui) >= umax), dt_rec * np.sum(ui**2), np.nan, np.nan,
                   np.abs(rad[win]).mean() if win.any() else np.nan,
                   np.abs(rad[win]).max() if win.any() else np.nan, t_end,
-                  np.nan, np.nan)  # no fixed step: no stiffness ratio and no step to report
+                  np.nan, np.nan,  # no fixed step: no stiffness ratio and no step to report
+                  *rec[i, last, layout.REC_VX_EST:layout.REC_VINFO + 1])  # the moving-target estimate
     return met, status
 
 

@@ -24,12 +24,13 @@ from .basin import BasinProduct
 from .disturbance import DisturbanceProduct
 from .flights import FlightsProduct
 from .linearisation import LinearisationProduct
+from .moving_target import MovingTargetProduct
 from .synthesis import SynthesisProduct
 from .tables import CompareProduct, LawsProduct
 
 __all__ = ["PRODUCTS", "BasinProduct", "Claim", "CompareProduct", "Context", "DisturbanceProduct", "FlightsProduct",
-           "LawsProduct", "LinearisationProduct", "Numbers", "Product", "Section", "SixDofProduct", "Step",
-           "StepSkipped", "SynthesisProduct", "steps"]
+           "LawsProduct", "LinearisationProduct", "MovingTargetProduct", "Numbers", "Product", "Section",
+           "SixDofProduct", "Step", "StepSkipped", "SynthesisProduct", "steps"]
 
 #: every product, in the order its steps run (a step may need an earlier step's files)
 PRODUCTS: tuple[type[Product], ...] = (
@@ -40,6 +41,7 @@ PRODUCTS: tuple[type[Product], ...] = (
     DisturbanceProduct,
     LawsProduct,
     CompareProduct,
+    MovingTargetProduct,
     SixDofProduct,
 )
 
