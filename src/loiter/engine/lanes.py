@@ -41,7 +41,7 @@ from .layout import (B_K1, B_K2, B_K3, B_Y, B_YOLD, B_YS, CONVERGED, DIVERGED, G
                      REC_U, REC_W, REC_X, REC_Y, REC_ZHAT1, REC_ZHAT2, REC_ZHAT3, STEP_LIMIT, STEP_UNSTABLE, at,
                      ring_row, state_row)
 from .layout import MET_VINFO, MET_VX_EST, MET_VY_EST, REC_VINFO, REC_VX_EST, REC_VY_EST
-from .rhs import rhs, rhs_held, sampled, tick_update
+from .rhs import rhs_held, sampled, tick_update
 from .tuples import axpy, finite, load, rk4_sum, store
 
 
