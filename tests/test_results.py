@@ -159,3 +159,26 @@ def test_settle_time_of_the_recording_is_the_engine_settle_time():
     engine_t = ds.settle_time.values
     assert np.isfinite(engine_t).any() and np.isnan(engine_t).any()  # both outcomes exercised
     np.testing.assert_allclose(metrics.settle_time(ds, 0.15), engine_t, rtol=0, atol=1e-9, equal_nan=True)
+
+
+def test_first_run_flies_one_start_of_a_batch_again_with_the_batchs_draws():
+    """``simulate(..., first_run=k)`` of start k alone is run k of the batch, bit for bit (the run id
+    keys the sensor's noise and dropouts); a bad ``first_run`` is refused naming it."""
+    import pytest
+
+    from loiter import Scenario, simulate
+    from loiter.errors import ConfigError
+
+    sc = Scenario().replace(**{"sensor.kind": "range", "sensor.rate": 10.0, "sensor.noise_std": 2.0,
+                               "sensor.dropout": 0.2, "run.horizon": "60 s",
+                               "initial.position": [[-700.0, 300.0], [500.0, -400.0], [900.0, 900.0]],
+                               "initial.heading": [30.0, 100.0, -60.0]})
+    batch = simulate(sc)
+    one = simulate(sc.replace(**{"initial.position": [[900.0, 900.0]], "initial.heading": [-60.0]}), first_run=2)
+    for v in ("x", "y", "s", "zhat", "u"):
+        np.testing.assert_array_equal(one[v].values[0], batch[v].values[2], err_msg=v)
+    as_run_0 = simulate(sc.replace(**{"initial.position": [[900.0, 900.0]], "initial.heading": [-60.0]}))
+    assert not np.array_equal(as_run_0["s"].values[0], batch["s"].values[2])  # other draws: the id matters
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ConfigError, match="first_run: must be an integer >= 0"):
+            simulate(sc, first_run=bad)

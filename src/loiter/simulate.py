@@ -284,7 +284,8 @@ def initial_states(sc: Scenario, law) -> np.ndarray:
     return y0
 
 
-def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str | None = None):
+def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str | None = None,
+             first_run: int = 0):
     """Simulate the coupled loop for every start of the scenario.
 
     Parameters
@@ -297,6 +298,10 @@ def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str
     integrator : {"rk4", "reference"}, optional
         Overrides ``scenario.run.integrator``: fixed-step RK4 in the compiled engine, or
         ``scipy.integrate.solve_ivp`` (DOP853, ``run.rtol``/``run.atol``) between sensor ticks.
+    first_run : int, optional
+        The run id of the first start (default 0): start ``k`` flies as run ``first_run + k``, whose
+        id keys the sensor's noise, dropouts and outliers and the gusts — so one start of a batch
+        can be flown again, with a recording, with the same draws as in the batch.
 
     Returns
     -------
@@ -324,7 +329,9 @@ def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str
     pre = Prepared(sc, guidance)
     n = pre.y0.shape[0]
     check_recording(pre, n)  # before compiling or allocating anything
-    run_ids = np.arange(n, dtype=np.int64)
+    if not isinstance(first_run, (int, np.integer)) or isinstance(first_run, bool) or first_run < 0:
+        raise ConfigError(f"first_run: must be an integer >= 0, got {first_run!r}")
+    run_ids = np.arange(first_run, first_run + n, dtype=np.int64)
     n_rec = pre.n_steps // pre.stride + 1
     rec = np.full((n, n_rec, engine.N_REC), np.nan)
     met = np.full((n, engine.N_MET), np.nan)

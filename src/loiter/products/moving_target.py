@@ -150,26 +150,9 @@ def moving_target_flights(suite_path, out_dir: str | Path, *, quick: bool = Fals
 def _fly(sc, run_id: int):
     """:func:`loiter.simulate` of the scenario's one start as run ``run_id`` of the batch (its id keys
     the sensor's noise and dropouts: the same draws as that run of the comparison's cell)."""
-    from .. import _kernels, engine
-    from ..results import build_dataset
-    from ..simulate import Prepared, rerun_step_unstable
+    from ..simulate import simulate
 
-    pre = Prepared(sc)
-    ids = np.array([run_id], dtype=np.int64)
-    n_rec = pre.n_steps // pre.stride + 1
-    rec, met = np.full((1, n_rec, engine.N_REC), np.nan), np.full((1, engine.N_MET), np.nan)
-    status = np.zeros(1, np.int8)
-    kernel = _kernels.choose(pre.tk, pre.ek, pre.lk, pre.n_steps, (pre.args(pre.y0, ids), rec, met, status),
-                             width=pre.width)
-    kernel(pre.args(pre.y0, ids), rec, met, status)
-
-    def rerun(p, sub):
-        r, m, st = rec[sub], met[sub], status[sub]
-        kernel(p.args(pre.y0[sub], ids[sub]), r, m, st)
-        rec[sub], met[sub], status[sub] = r, m, st
-
-    rerun_step_unstable(pre, status, rerun, sc.name)
-    return build_dataset(sc, pre, rec, met, status, "rk4")
+    return simulate(sc, first_run=run_id)
 
 
 def _umax_ratio(sc) -> float:
