@@ -34,7 +34,7 @@ from pydantic import Field
 
 from .._jit import jit
 from ..units import Normalisation
-from ._util import RHO_FLOOR, ROTATION_STEP, relative_range_rate, rotated_relative, rotation_slope, sat, wrap
+from ._util import RHO_FLOOR, relative_range_rate, sat, wrap
 from .base import LawBase
 from .contract import LawKind, register
 
@@ -87,17 +87,5 @@ def control(p, xt, yt, va, vl):
     return s * sat(rate + p[5] * math.sin(err), p[2])
 
 
-@jit
-def loop_rate(p, xt, yt, va, vl, u):
-    """The stiffness the law adds through the true relative state: its slope along the rotation of
-    the body frame that the command drives (:func:`~loiter.guidance._util.rotated_relative`), by
-    :func:`~loiter.guidance._util.rotation_slope` (which reads the slope of the piece the state is
-    on, not the jumps; ``u``: the command here)."""
-    d = ROTATION_STEP
-    xm, ym, am, lm = rotated_relative(xt, yt, va, vl, -d)
-    xp, yp, ap, lp = rotated_relative(xt, yt, va, vl, d)
-    return rotation_slope(control(p, xm, ym, am, lm), u, control(p, xp, yp, ap, lp))
-
-
-register(LawKind(GVF, "gvf", "truth", control,
-                  ("xt", "yt", "va", "vl"), loop_rate, ("xt", "yt", "va", "vl"), config=GVFLaw))
+register(LawKind(GVF, "gvf", "truth", control, ("xt", "yt", "va", "vl"),
+                  config=GVFLaw))

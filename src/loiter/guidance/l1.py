@@ -32,7 +32,7 @@ from pydantic import Field
 from .._config import Time
 from .._jit import jit
 from ..units import Normalisation
-from ._util import ROTATION_STEP, relative_range_rate, rotated_relative, rotation_slope, sat
+from ._util import relative_range_rate, sat
 from .base import LawBase
 from .contract import LawKind, register
 
@@ -94,17 +94,5 @@ def control(p, xt, yt, va, vl):
     return s * sat(lateral_acceleration(p[4], p[5], xt, s * yt, va, s * vl), p[2])
 
 
-@jit
-def loop_rate(p, xt, yt, va, vl, u):
-    """The stiffness the law adds through the true relative state: its slope along the rotation of
-    the body frame that the command drives (:func:`~loiter.guidance._util.rotated_relative`), by
-    :func:`~loiter.guidance._util.rotation_slope` (which reads the slope of the piece the state is
-    on, not the jumps of ``sat(atan2(v_t, -ρ'))`` across ``v_t = 0``; ``u``: the command here)."""
-    d = ROTATION_STEP
-    xm, ym, am, lm = rotated_relative(xt, yt, va, vl, -d)
-    xp, yp, ap, lp = rotated_relative(xt, yt, va, vl, d)
-    return rotation_slope(control(p, xm, ym, am, lm), u, control(p, xp, yp, ap, lp))
-
-
-register(LawKind(L1, "l1", "truth", control,
-                  ("xt", "yt", "va", "vl"), loop_rate, ("xt", "yt", "va", "vl"), config=L1Law))
+register(LawKind(L1, "l1", "truth", control, ("xt", "yt", "va", "vl"),
+                  config=L1Law))
