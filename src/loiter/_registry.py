@@ -17,6 +17,8 @@ built-in one; an unknown tag is refused with the field and the registered names.
 
 from __future__ import annotations
 
+import functools
+import textwrap
 import typing
 from dataclasses import dataclass
 from typing import Any, Callable, Generic, TypeVar
@@ -112,6 +114,93 @@ class Registry(Generic[E]):
 
     def __len__(self) -> int:
         return len(self._entries)
+
+
+#: numba options of a generated dispatch's compiled body (inlined into its caller: with the kind a
+#: constant, as in the kernels compiled for fixed kinds, the branches on it fold away)
+DISPATCH_JIT_OPTIONS = {"_nrt": False, "forceinline": True, "error_model": "numpy"}
+
+
+class Dispatch:
+    """The engine's dispatch over the kinds of ``registry``: the source of
+
+    .. code-block:: python
+
+        def name(kind, ...):          # args
+            if kind == k:             # one branch per registered entry
+                <body of the entry>
+            ...
+            return <default>          # an unknown kind
+
+    generated from the entries and compiled in a namespace that holds their functions.
+    ``branch(entry, bind, *variant)`` gives an entry's body (source lines; ``None``: no branch, the
+    default serves it), calling ``bind(label, fn)`` for each function it calls (the label it may
+    use in the source); ``default(*variant)`` the default's expression. ``variant``: what else the
+    source depends on (the observers' state width); ``namespace``: constants the bodies use.
+
+    :meth:`compiled_body` is what a numba ``@overload`` returns (generated once per variant and set
+    of kinds, and from then on the registry is frozen, :attr:`generated`); :meth:`plain` is the same
+    source run as Python, what the dispatcher's plain function calls under ``NUMBA_DISABLE_JIT=1``
+    (or from Python), regenerated when the registered kinds change; :meth:`generate` with
+    ``functions`` (replacements by id) is a dispatch calling rebound functions (a custom law's
+    kernel, :func:`loiter.engine.kernels.rebind`)."""
+
+    def __init__(self, registry: "Registry", name: str, args: str,
+                 branch: Callable[..., str | None], default: str | Callable[..., str],
+                 namespace: dict | None = None, label: str | None = None,
+                 order: Callable[[], tuple[int, ...]] | None = None):
+        self.registry = registry
+        self.order = order
+        self.name = name
+        self.args = args
+        self.branch = branch
+        self.default = default
+        self.namespace = dict(namespace or {})
+        self.label = label or name
+        self.generated = False
+        self._compiled = functools.lru_cache(maxsize=None)(self._generate_kinds)
+        self._plain = functools.lru_cache(maxsize=None)(self._generate_kinds)
+
+    def source(self, entries, *variant, functions: dict | None = None) -> tuple[str, dict]:
+        """The source over ``entries`` and the namespace it is compiled in."""
+        functions = functions or {}
+        ns = dict(self.namespace)
+
+        def bind(label, fn):
+            ns[label] = functions.get(id(fn), fn)
+            return label
+
+        lines = [f"def {self.name}({self.args}):"]
+        for entry in entries:
+            body = self.branch(entry, bind, *variant)
+            if body is not None:
+                lines.append(f"    if kind == {entry.kind}:\n" + textwrap.indent(body, " " * 8))
+        default = self.default(*variant) if callable(self.default) else self.default
+        lines.append(f"    return {default}")
+        return "\n".join(lines) + "\n", ns
+
+    def generate(self, entries, *variant, functions: dict | None = None):
+        """The dispatch over ``entries``, compiled from :meth:`source` (a plain function)."""
+        src, ns = self.source(entries, *variant, functions=functions)
+        tag = "".join(f"[{v}]" for v in variant)
+        exec(compile(src, f"<{self.label}{tag}>", "exec"), ns)
+        return ns[self.name]
+
+    def _generate_kinds(self, kinds: tuple[int, ...], *variant):
+        return self.generate(tuple(self.registry.get(k) for k in kinds), *variant)
+
+    def compiled_body(self, *variant, kinds: tuple[int, ...] | None = None):
+        """The body a numba ``@overload`` returns: the dispatch over the registered kinds (or
+        ``kinds``); the registry takes no entry afterwards."""
+        self.generated = True
+        return self._compiled(self._kinds() if kinds is None else tuple(kinds), *variant)
+
+    def plain(self, *variant, kinds: tuple[int, ...] | None = None):
+        """The same dispatch as plain Python, over the kinds registered now (or ``kinds``)."""
+        return self._plain(self._kinds() if kinds is None else tuple(kinds), *variant)
+
+    def _kinds(self) -> tuple[int, ...]:
+        return self.order() if self.order is not None else tuple(e.kind for e in self.registry.entries())
 
 
 @dataclass(frozen=True)

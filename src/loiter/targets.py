@@ -6,7 +6,6 @@ measured range, as an unmodelled disturbance whose effect on the loiter is what 
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Literal
 
@@ -18,7 +17,7 @@ from numba.extending import overload
 from . import _jit
 from ._config import Angle, Frozen, Length, Speed, Vector2, Velocity2
 from ._jit import jit
-from ._registry import ComponentKind, Registry, config_field
+from ._registry import DISPATCH_JIT_OPTIONS, ComponentKind, Dispatch, Registry, config_field
 from .units import Normalisation
 
 FIXED, CONSTANT_VELOCITY, WAYPOINTS, CIRCLE = 0, 1, 2, 3
@@ -175,8 +174,6 @@ def waypoints_state(p, t):
 #: ``state(p, t) -> (x, y, vx, vy)``, normalised). A kind registered from outside the package with
 #: :func:`register` is flown like a built-in one (docs/theory.md §12).
 TARGETS: Registry[ComponentKind] = Registry("target", tag="kind", functions=("function",))
-_GENERATED = False  # set once a compiled dispatch was generated
-TARGETS.freeze_when(lambda: _GENERATED or _jit.engine_compiled())
 
 
 def register(entry: ComponentKind) -> ComponentKind:
@@ -196,29 +193,18 @@ register(ComponentKind(CIRCLE, "circle", CircleTarget, circle_state))
 def target_state(kind, p, t):
     """Target position and velocity ``(x, y, vx, vy)`` at normalised time ``t`` (NaN for an
     unknown kind); compiled, a dispatch generated over the registered kinds."""
-    entry = TARGETS.get(int(kind))
-    if entry is None:
-        return math.nan, math.nan, math.nan, math.nan
-    return entry.function(p, t)
+    return _DISPATCH.plain()(kind, p, t)
 
 
-@functools.lru_cache(maxsize=None)
-def _dispatch(kinds: tuple[int, ...]):
-    global _GENERATED
-    _GENERATED = True
-    ns: dict = {"nan": math.nan}
-    lines = ["def target_state(kind, p, t):"]
-    for k in kinds:
-        ns[f"state_{k}"] = TARGETS.get(k).function
-        lines.append(f"    if kind == {k}:\n        return state_{k}(p, t)")
-    lines.append("    return nan, nan, nan, nan")
-    exec(compile("\n".join(lines) + "\n", "<loiter.targets.target_state>", "exec"), ns)
-    return ns["target_state"]
+_DISPATCH = Dispatch(TARGETS, "target_state", "kind, p, t",
+                     lambda e, bind: f"return {bind(f'state_{e.kind}', e.function)}(p, t)",
+                     "nan, nan, nan, nan", {"nan": math.nan}, label="loiter.targets.target_state")
+TARGETS.freeze_when(lambda: _DISPATCH.generated or _jit.engine_compiled())
 
 
-@overload(target_state, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
+@overload(target_state, jit_options=DISPATCH_JIT_OPTIONS)
 def _target_state(kind, p, t):
-    return _dispatch(tuple(e.kind for e in TARGETS.entries()))
+    return _DISPATCH.compiled_body()
 
 
 #: the ``[target]`` section: the config of a registered target kind, chosen by its ``kind`` string

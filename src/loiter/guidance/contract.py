@@ -19,7 +19,6 @@ What a law may read (all normalised: lengths in loiter radii, airspeed 1):
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import Callable, Literal
 
@@ -27,7 +26,8 @@ import numba
 from numba.extending import overload
 
 from .. import _jit
-from .._registry import Registry
+from .._registry import DISPATCH_JIT_OPTIONS, Dispatch, Registry
+from .base import I_SAMPLE
 from ._util import ROTATION_STEP, rotated_relative, rotation_slope
 
 ESTIMATE_INPUTS = ("z1", "z2", "z3", "t")
@@ -50,7 +50,10 @@ class LawKind:
       allows);
     * ``loop_rate``: compiled ``loop_rate(p, *rate_inputs, u) -> |gᵀb|``, the stiffness the law adds to
       the loop (``u``: its command here; see :func:`loop_rate`); ``None``: the slope of ``control``
-      along the body frame's rotation, from two one-sided differences.
+      along the body frame's rotation, from two one-sided differences;
+    * ``sampled``: the law can be sampled and held at a guidance rate — the engine then evaluates it
+      only at the start of each period of ``p[I_SAMPLE]`` (when that is > 0) and flies the held
+      command in between (:func:`sampled`).
     """
 
     kind: int
@@ -61,11 +64,10 @@ class LawKind:
     loop_rate: Callable | None = None
     rate_inputs: tuple[str, ...] | None = None
     config: type | None = None
+    sampled: bool = False
 
 
 LAWS: Registry[LawKind] = Registry("guidance law", tag="law", functions=("control", "loop_rate"))
-_GENERATED = False  # set once a compiled dispatch was generated
-LAWS.freeze_when(lambda: _GENERATED or _jit.engine_compiled())
 
 
 def register(entry: LawKind) -> LawKind:
@@ -111,25 +113,19 @@ def registered() -> tuple[LawKind, ...]:
     return tuple(LAWS._entries.values())
 
 
-# --- the dispatch: plain Python (what runs with NUMBA_DISABLE_JIT) --------------------------------
-
-def _inputs(z1, z2, z3, xt, yt, va, vl, t):
-    return {"z1": z1, "z2": z2, "z3": z3, "xt": xt, "yt": yt, "va": va, "vl": vl, "t": t}
-
+# --- the dispatch, generated from the registry: compiled bodies, and plain Python (what runs with
+# NUMBA_DISABLE_JIT and from Python) -------------------------------------------------------------
 
 def control(kind, p, z1, z2, z3, xt, yt, va, vl, t):
-    """Commanded turn rate of the law ``kind`` with packed parameters ``p`` (0 for an unknown kind)."""
-    law = LAWS.get(kind)
-    if law is None:
-        return 0.0
-    v = _inputs(z1, z2, z3, xt, yt, va, vl, t)
-    return law.control(p, *[v[n] for n in law.inputs])
+    """Commanded turn rate of the law ``kind`` with packed parameters ``p`` (0 for an unknown kind):
+    the law's ``control`` on the inputs it declares."""
+    return _DISPATCH["control"].plain()(kind, p, z1, z2, z3, xt, yt, va, vl, t)
 
 
 def loop_rate(kind, p, z1, z2, z3, xt, yt, va, vl, t, u, through_estimate):
     """The stiffness a law adds to the loop at this state: ``|gᵀb|``, the eigenvalue of its rank-one
     Jacobian block ``b gᵀ``, where ``g`` is the gradient of the command ``u`` (given: the law's
-    output here) in the inputs the law reads and ``b = ∂(inputs)'/∂u``.
+    output here) in the inputs the law reads and ``b = ∂(inputs)'/∂u`` (0 for an unknown kind).
 
     Every input a law reads turns with the body frame: the estimate's ``(ẑ2, ẑ3)' ∋ u (ẑ3, -ẑ2)``
     (paper eq. 8; the truth obeys the same, eq. 5) and the relative state's
@@ -142,92 +138,78 @@ def loop_rate(kind, p, z1, z2, z3, xt, yt, va, vl, t, u, through_estimate):
     observer does not feed ``u`` back into the estimate (the differentiator), which removes the loop
     for the laws of the estimate.
     """
-    law = LAWS.get(kind)
-    if law is None:
-        return 0.0
-    v = _inputs(z1, z2, z3, xt, yt, va, vl, t)
-    gain = through_estimate if law.reads == "estimate" else 1.0
+    return _DISPATCH["loop_rate"].plain()(kind, p, z1, z2, z3, xt, yt, va, vl, t, u, through_estimate)
+
+
+def sampled(kind, p):
+    """Whether the law ``kind`` is sampled and held: it declares ``sampled`` and its parameter row
+    states a guidance sample period (``p[I_SAMPLE] > 0``, :data:`~loiter.guidance.base.I_SAMPLE`).
+    A compile-time ``False`` for every other law in the kernels compiled for fixed kinds."""
+    return _DISPATCH["sampled"].plain()(kind, p)
+
+
+_JIT_OPTIONS = DISPATCH_JIT_OPTIONS
+
+_ARGS = {"control": "kind, p, z1, z2, z3, xt, yt, va, vl, t",
+         "loop_rate": "kind, p, z1, z2, z3, xt, yt, va, vl, t, u, through_estimate",
+         "sampled": "kind, p"}
+
+
+def _control_branch(law: LawKind, bind) -> str:
+    return f"return {bind(f'control_{law.kind}', law.control)}(p, {', '.join(law.inputs)})"
+
+
+def _loop_rate_branch(law: LawKind, bind) -> str:
+    k = law.kind
+    ctl = bind(f"control_{k}", law.control)
+    gain = " * through_estimate" if law.reads == "estimate" else ""
     if law.loop_rate is not None:
-        return law.loop_rate(p, *[v[n] for n in law.rate_inputs], u) * gain
-    d = ROTATION_STEP
+        lr = bind(f"loop_rate_{k}", law.loop_rate)
+        return f"return {lr}(p, {', '.join(law.rate_inputs)}, u){gain}"
     if law.reads == "estimate":
-        vm = {**v, "z2": z2 - d * z3, "z3": z3 + d * z2}
-        vp = {**v, "z2": z2 + d * z3, "z3": z3 - d * z2}
+        sub_m = {"z2": "z2 - d * z3", "z3": "z3 + d * z2"}
+        sub_p = {"z2": "z2 + d * z3", "z3": "z3 - d * z2"}
+        pre = ""
     else:
-        vm = {**v, **dict(zip(("xt", "yt", "va", "vl"), rotated_relative(xt, yt, va, vl, -d)))}
-        vp = {**v, **dict(zip(("xt", "yt", "va", "vl"), rotated_relative(xt, yt, va, vl, d)))}
-    um = law.control(p, *[vm[n] for n in law.inputs])
-    up = law.control(p, *[vp[n] for n in law.inputs])
-    return rotation_slope(um, u, up) * gain
+        sub_m = {n: n + "m" for n in ("xt", "yt", "va", "vl")}
+        sub_p = {n: n + "p" for n in ("xt", "yt", "va", "vl")}
+        pre = ("xtm, ytm, vam, vlm = rotated_relative(xt, yt, va, vl, -d)\n"
+               "xtp, ytp, vap, vlp = rotated_relative(xt, yt, va, vl, d)\n")
+    am = ", ".join(sub_m.get(n, n) for n in law.inputs)
+    ap = ", ".join(sub_p.get(n, n) for n in law.inputs)
+    return f"{pre}um = {ctl}(p, {am})\nup = {ctl}(p, {ap})\nreturn rotation_slope(um, u, up){gain}"
 
 
-# --- the dispatch: compiled bodies generated from the registry ------------------------------------
-
-_JIT_OPTIONS = {"_nrt": False, "forceinline": True, "error_model": "numpy"}
-
-_HEADS = {"control": "def control(kind, p, z1, z2, z3, xt, yt, va, vl, t):",
-          "loop_rate": "def loop_rate(kind, p, z1, z2, z3, xt, yt, va, vl, t, u, through_estimate):"}
-
-
-def _generate(name: str, laws: tuple[LawKind, ...], functions: dict | None = None):
-    """The source of dispatcher ``name`` over ``laws``, compiled in a namespace holding their
-    functions (``functions``: replacements by id, for a custom law's kernel)."""
-    functions = functions or {}
-    ns: dict = {"rotation_slope": rotation_slope, "rotated_relative": rotated_relative, "d": ROTATION_STEP}
-
-    def bind(label, fn):
-        ns[label] = functions.get(id(fn), fn)
-        return label
-
-    lines = []
-    for law in laws:
-        k = law.kind
-        ctl = bind(f"control_{k}", law.control)
-        if name == "control":
-            lines.append(f"    if kind == {k}:\n        return {ctl}(p, {', '.join(law.inputs)})")
-            continue
-        gain = " * through_estimate" if law.reads == "estimate" else ""
-        if law.loop_rate is not None:
-            lr = bind(f"loop_rate_{k}", law.loop_rate)
-            lines.append(f"    if kind == {k}:\n        return {lr}(p, {', '.join(law.rate_inputs)}, u){gain}")
-            continue
-        if law.reads == "estimate":
-            sub_m = {"z2": "z2 - d * z3", "z3": "z3 + d * z2"}
-            sub_p = {"z2": "z2 + d * z3", "z3": "z3 - d * z2"}
-            pre = ""
-        else:
-            sub_m = {n: n + "m" for n in ("xt", "yt", "va", "vl")}
-            sub_p = {n: n + "p" for n in ("xt", "yt", "va", "vl")}
-            pre = ("        xtm, ytm, vam, vlm = rotated_relative(xt, yt, va, vl, -d)\n"
-                   "        xtp, ytp, vap, vlp = rotated_relative(xt, yt, va, vl, d)\n")
-        am = ", ".join(sub_m.get(n, n) for n in law.inputs)
-        ap = ", ".join(sub_p.get(n, n) for n in law.inputs)
-        lines.append(f"    if kind == {k}:\n{pre}        um = {ctl}(p, {am})\n        up = {ctl}(p, {ap})\n"
-                     f"        return rotation_slope(um, u, up){gain}")
-    src = "\n".join([_HEADS[name]] + lines + ["    return 0.0"]) + "\n"
-    exec(compile(src, f"<loiter.guidance.{name}>", "exec"), ns)
-    return ns[name]
-
-
-@functools.lru_cache(maxsize=None)
-def _source(name: str, kinds: tuple[int, ...]):
-    global _GENERATED
-    _GENERATED = True
-    return _generate(name, tuple(LAWS.get(k) for k in kinds))
+def _sampled_branch(law: LawKind, bind) -> str | None:
+    return f"return p[{I_SAMPLE}] > 0.0" if law.sampled else None
 
 
 def _kinds() -> tuple[int, ...]:
     return tuple(law.kind for law in registered())
 
 
+_DISPATCH = {name: Dispatch(LAWS, name, _ARGS[name], branch, default,
+                            {"rotation_slope": rotation_slope, "rotated_relative": rotated_relative,
+                             "d": ROTATION_STEP}, label=f"loiter.guidance.{name}", order=_kinds)
+             for name, branch, default in (("control", _control_branch, "0.0"),
+                                           ("loop_rate", _loop_rate_branch, "0.0"),
+                                           ("sampled", _sampled_branch, "False"))}
+LAWS.freeze_when(lambda: any(d.generated for d in _DISPATCH.values()) or _jit.engine_compiled())
+
+
 @overload(control, jit_options=_JIT_OPTIONS)
 def _control(kind, p, z1, z2, z3, xt, yt, va, vl, t):
-    return _source("control", _kinds())
+    return _DISPATCH["control"].compiled_body()
 
 
 @overload(loop_rate, jit_options=_JIT_OPTIONS)
 def _loop_rate(kind, p, z1, z2, z3, xt, yt, va, vl, t, u, through_estimate):
-    return _source("loop_rate", _kinds())
+    return _DISPATCH["loop_rate"].compiled_body()
+
+
+@overload(sampled, jit_options=_JIT_OPTIONS)
+def _sampled(kind, p):
+    return _DISPATCH["sampled"].compiled_body()
 
 
 def _rebind_hook(name: str):
@@ -245,7 +227,7 @@ def _rebind_hook(name: str):
                         changed[id(fn)] = new
         if not changed:
             return None
-        fn = _generate(name, laws, changed)
+        fn = _DISPATCH[name].generate(laws, functions=changed)
         return numba.njit(nogil=True, **_JIT_OPTIONS)(fn) if compiled else fn
 
     return hook
@@ -254,4 +236,5 @@ def _rebind_hook(name: str):
 control.rebind_calls = _rebind_hook("control")
 loop_rate.rebind_calls = _rebind_hook("loop_rate")
 
-__all__ = ["ESTIMATE_INPUTS", "LAWS", "LawKind", "TRUTH_INPUTS", "control", "loop_rate", "register", "registered"]
+__all__ = ["ESTIMATE_INPUTS", "LAWS", "LawKind", "TRUTH_INPUTS", "control", "loop_rate", "register", "registered",
+           "sampled"]

@@ -110,4 +110,4 @@ def loop_rate(p, z2, z3, u):
 
 
 register(LawKind(TIME_OPTIMAL, "time_optimal", "estimate", control,
-                  ("z2", "z3"), loop_rate, ("z2", "z3"), config=TimeOptimalLaw))
+                  ("z2", "z3"), loop_rate, ("z2", "z3"), config=TimeOptimalLaw, sampled=True))

@@ -20,7 +20,6 @@ equals the commanded one unless the vehicle has turn dynamics.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import Callable
@@ -29,17 +28,7 @@ from numba.core import types as nbtypes
 from numba.extending import overload
 
 from .. import _jit
-from .._registry import Registry, config_field
-from . import luenberger
-from .base import N_PARAMS, STATE_FEEDBACK, StateFeedback
-from .luenberger import LUENBERGER, LuenbergerObserver, error_matrix
-from . import differentiator
-from .differentiator import DIFFERENTIATOR, SuperTwistingDifferentiator
-from . import ekf, kalman_like
-from .ekf import EKF, EKFObserver
-from .kalman_like import KALMAN_LIKE, KalmanLikeObserver
-from . import moving_target
-from .moving_target import MovingTargetObserver
+from .._registry import DISPATCH_JIT_OPTIONS, Dispatch, Registry, config_field
 
 __all__ = ["N_PARAMS", "OBSERVERS", "ObserverKind", "max_states", "register", "registered", "STATE_FEEDBACK", "LUENBERGER", "LuenbergerObserver", "Observer",
            "StateFeedback", "derivative", "error_matrix", "estimate", "feeds_back_input", "n_states", "rates",
@@ -80,8 +69,6 @@ class ObserverKind:
 OBSERVERS: Registry[ObserverKind] = Registry("observer", tag="kind",
                                              functions=("rates", "estimate", "local_stiffness"))
 _REGISTRY = OBSERVERS._entries
-_GENERATED = False  # set once a compiled dispatch was generated: later registrations would be missed
-OBSERVERS.freeze_when(lambda: _GENERATED or _jit.engine_compiled())
 
 
 def register(entry: ObserverKind) -> ObserverKind:
@@ -111,83 +98,58 @@ def max_states() -> int:
     return max(o.n_states for o in _REGISTRY.values())
 
 
-register(ObserverKind(STATE_FEEDBACK, "state_feedback", StateFeedback.n_states, truth=True, config=StateFeedback))
-register(ObserverKind(LUENBERGER, "luenberger", LuenbergerObserver.n_states, luenberger.rates,
-                      local_stiffness=luenberger.local_stiffness, config=LuenbergerObserver))
-register(ObserverKind(DIFFERENTIATOR, "differentiator", SuperTwistingDifferentiator.n_states,
-                      differentiator.rates, differentiator.estimate, feeds_back_input=False,
-                      config=SuperTwistingDifferentiator))
-register(ObserverKind(KALMAN_LIKE, "kalman_like", KalmanLikeObserver.n_states, kalman_like.rates,
-                      local_stiffness=kalman_like.local_stiffness, config=KalmanLikeObserver))
-register(ObserverKind(EKF, "ekf", EKFObserver.n_states, ekf.rates, local_stiffness=ekf.local_stiffness,
-                      config=EKFObserver))
-# the moving-target observers' body-frame continuous forms (docs/moving-target.md), one kind per lift
-# (one config class: its ``lift`` field picks the kind it packs)
-register(ObserverKind(moving_target.MT_CV_BODY, "moving_target", moving_target.n_total(7),
-                      moving_target.engine_rates_cv, local_stiffness=moving_target.engine_stiffness_cv,
-                      config=MovingTargetObserver))
-register(ObserverKind(moving_target.MT_CA_BODY, "moving_target_constant_acceleration", moving_target.n_total(11),
-                      moving_target.engine_rates_ca, local_stiffness=moving_target.engine_stiffness_ca))
+# the built-in observers: each module registers its own (imported here, after the registry it
+# registers into)
+from . import base, luenberger, differentiator, kalman_like, ekf, moving_target  # noqa: E402
+from .base import N_PARAMS, STATE_FEEDBACK, StateFeedback  # noqa: E402
+from .differentiator import DIFFERENTIATOR, SuperTwistingDifferentiator  # noqa: E402
+from .ekf import EKF, EKFObserver  # noqa: E402
+from .kalman_like import KALMAN_LIKE, KalmanLikeObserver  # noqa: E402
+from .luenberger import LUENBERGER, LuenbergerObserver, error_matrix  # noqa: E402
+from .moving_target import MovingTargetObserver  # noqa: E402
 
 #: the ``[observer]`` section: the config of a registered observer, chosen by its ``kind`` string
 Observer = config_field(OBSERVERS)
 
 
-def _entry(kind) -> ObserverKind | None:
-    return _REGISTRY.get(int(kind))
-
-
-# --- the dispatch: plain Python (what runs with NUMBA_DISABLE_JIT), and generated compiled bodies --
+# --- the dispatch, generated from the registry: compiled bodies, and plain Python (what runs with
+# NUMBA_DISABLE_JIT and from Python) -------------------------------------------------------------
 
 def n_states(kind):
-    """Number of state variables of the observer ``kind``."""
-    o = _entry(kind)
-    return o.n_states if o is not None else 0
+    """Number of state variables of the observer ``kind`` (0 for an unknown kind)."""
+    return _DISPATCH["n_states"].plain(0)(kind)
 
 
 def estimate(kind, p, e, z1, z2, z3):
     """The observer's estimate ``ẑ`` given its state ``e`` (the truth ``z`` for state feedback; NaN
     for an unknown kind)."""
-    o = _entry(kind)
-    if o is None:
-        return math.nan, math.nan, math.nan
-    if o.truth:
-        return z1, z2, z3
-    if o.estimate is not None:
-        return o.estimate(p, e)
-    return e[0], e[1], e[2]
+    width, kinds = _fits(len(e))
+    return _DISPATCH["estimate"].plain(width, kinds=kinds)(kind, p, e, z1, z2, z3)
 
 
 def rates(kind, p, e, s, u, t):
     """Right-hand side of the observer ``kind`` with measurement ``s`` and input ``u``, as a tuple
     as long as its state ``e`` (zeros after the observer's own ``n_states``; NaN for an unknown
     kind). ``e`` is the state, a tuple (the engine's) or an array (then the tuple is as long as the
-    largest registered observer's state)."""
-    width = len(e)
-    o = _entry(kind)
-    if o is None:
-        return (math.nan,) * width
-    if o.truth:
-        return (0.0,) * width
-    return tuple(o.rates(p, e, s, u, t)) + (0.0,) * (width - o.n_states)
+    array)."""
+    width, kinds = _fits(len(e))
+    return _DISPATCH["rates"].plain(width, kinds=kinds)(kind, p, e, s, u, t)
 
 
 def stiffness(kind, p, e, u, t):
     """A bound on ``|λ|`` of the observer's own Jacobian block at its state ``e`` and input ``u``
     (normalised, per R/v), evaluated by the engine at every step (see ``local_stiffness`` in each
-    observer's module; 0 for state feedback and for the differentiator, which is not Lipschitz)."""
-    o = _entry(kind)
-    if o is None or o.local_stiffness is None:
-        return 0.0
-    return o.local_stiffness(p, e, u, t)
+    observer's module; 0 for state feedback, for the differentiator, which is not Lipschitz, and
+    for an unknown kind)."""
+    width, kinds = _fits(len(e))
+    return _DISPATCH["stiffness"].plain(width, kinds=kinds)(kind, p, e, u, t)
 
 
 def feeds_back_input(kind):
     """1.0 if the observer's estimate is driven by the turn rate through ``ẑ' = A(u) ẑ + ...`` (or is
     the truth, which is), 0.0 for the differentiator (whose state does not see ``u``): the factor
-    on a law's loop gain through the estimate."""
-    o = _entry(kind)
-    return 1.0 if (o is None or o.feeds_back_input) else 0.0
+    on a law's loop gain through the estimate (1.0 for an unknown kind)."""
+    return _DISPATCH["feeds_back_input"].plain(0)(kind)
 
 
 def derivative(kind, p, e, s, u, t, de):
@@ -197,90 +159,85 @@ def derivative(kind, p, e, s, u, t, de):
         de[j] = d[j]
 
 
-_JIT_OPTIONS = {"_nrt": False, "forceinline": True, "error_model": "numpy"}
+_JIT_OPTIONS = DISPATCH_JIT_OPTIONS
 
 
-def _fits(e) -> tuple[int, tuple[ObserverKind, ...]]:
-    """The width of the state ``e`` (a numba type) and the registered observers that fit in it."""
-    width = len(e) if isinstance(e, nbtypes.BaseTuple) else max_states()
-    return width, tuple(o for o in registered() if o.n_states <= width)
+def _fits(width: int) -> tuple[int, tuple[int, ...]]:
+    """A state of ``width`` entries and the kinds of the registered observers that fit in it."""
+    return width, tuple(o.kind for o in registered() if o.n_states <= width)
 
 
-@functools.lru_cache(maxsize=None)
-def _source(name: str, width: int, kinds: tuple[int, ...]):
-    """The compiled body of dispatcher ``name`` for observers ``kinds`` and states of ``width``."""
+def _width(e) -> int:
+    """The width of the state ``e`` (a numba type): a tuple's length; an array's, the largest observer's."""
+    return len(e) if isinstance(e, nbtypes.BaseTuple) else max_states()
+
+
+def _estimate_branch(o: ObserverKind, bind, width) -> str:
+    if o.truth:
+        return "return z1, z2, z3"
+    if o.estimate is not None:
+        return f"return {bind(f'est_{o.kind}', o.estimate)}(p, e)"
+    return "return e[0], e[1], e[2]"
+
+
+def _rates_branch(o: ObserverKind, bind, width) -> str:
     from ..engine.tuples import tuple_display
 
-    global _GENERATED
-    _GENERATED = True
-    ns: dict = {"nan": math.nan}
-    lines = []
-    for k in kinds:
-        o = _REGISTRY[k]
-        if name == "n_states":
-            lines.append(f"    if kind == {k}:\n        return {o.n_states}")
-        elif name == "feeds_back_input":
-            lines.append(f"    if kind == {k}:\n        return {1.0 if o.feeds_back_input else 0.0}")
-        elif name == "estimate":
-            if o.truth:
-                ret = "z1, z2, z3"
-            elif o.estimate is not None:
-                ns[f"est_{k}"] = o.estimate
-                ret = f"est_{k}(p, e)"
-            else:
-                ret = "e[0], e[1], e[2]"
-            lines.append(f"    if kind == {k}:\n        return {ret}")
-        elif name == "rates":
-            pad = tuple_display(["0.0"] * (width - o.n_states))
-            if o.truth:
-                ret = pad
-            else:
-                ns[f"rates_{k}"] = o.rates
-                ret = f"rates_{k}(p, e, s, u, t) + {pad}"
-            lines.append(f"    if kind == {k}:\n        return {ret}")
-        elif name == "stiffness" and o.local_stiffness is not None:
-            ns[f"stiff_{k}"] = o.local_stiffness
-            lines.append(f"    if kind == {k}:\n        return stiff_{k}(p, e, u, t)")
-    head, last = {"n_states": ("def n_states(kind):", "0"),
-                  "feeds_back_input": ("def feeds_back_input(kind):", "1.0"),
-                  "estimate": ("def estimate(kind, p, e, z1, z2, z3):", "nan, nan, nan"),
-                  "rates": ("def rates(kind, p, e, s, u, t):", tuple_display(["nan"] * width)),
-                  "stiffness": ("def stiffness(kind, p, e, u, t):", "0.0")}[name]
-    src = "\n".join([head] + lines + [f"    return {last}"]) + "\n"
-    exec(compile(src, f"<loiter.observers.{name}[{width}]>", "exec"), ns)
-    return ns[name]
+    pad = tuple_display(["0.0"] * (width - o.n_states))
+    if o.truth:
+        return f"return {pad}"
+    return f"return {bind(f'rates_{o.kind}', o.rates)}(p, e, s, u, t) + {pad}"
 
 
-def _all_kinds() -> tuple[int, ...]:
-    return tuple(sorted(_REGISTRY))
+def _rates_default(width) -> str:
+    from ..engine.tuples import tuple_display
+
+    return tuple_display(["nan"] * width)
+
+
+def _stiffness_branch(o: ObserverKind, bind, width) -> str | None:
+    if o.local_stiffness is None:
+        return None
+    return f"return {bind(f'stiff_{o.kind}', o.local_stiffness)}(p, e, u, t)"
+
+
+_DISPATCH = {
+    name: Dispatch(OBSERVERS, name, args, branch, default, {"nan": math.nan}, label=f"loiter.observers.{name}")
+    for name, args, branch, default in (
+        ("n_states", "kind", lambda o, bind, w: f"return {o.n_states}", "0"),
+        ("feeds_back_input", "kind", lambda o, bind, w: f"return {1.0 if o.feeds_back_input else 0.0}", "1.0"),
+        ("estimate", "kind, p, e, z1, z2, z3", _estimate_branch, "nan, nan, nan"),
+        ("rates", "kind, p, e, s, u, t", _rates_branch, _rates_default),
+        ("stiffness", "kind, p, e, u, t", _stiffness_branch, "0.0"))}
+OBSERVERS.freeze_when(lambda: any(d.generated for d in _DISPATCH.values()) or _jit.engine_compiled())
 
 
 @overload(n_states, jit_options=_JIT_OPTIONS)
 def _n_states(kind):
-    return _source("n_states", 0, _all_kinds())
+    return _DISPATCH["n_states"].compiled_body(0)
 
 
 @overload(feeds_back_input, jit_options=_JIT_OPTIONS)
 def _feeds_back_input(kind):
-    return _source("feeds_back_input", 0, _all_kinds())
+    return _DISPATCH["feeds_back_input"].compiled_body(0)
 
 
 @overload(estimate, jit_options=_JIT_OPTIONS)
 def _estimate(kind, p, e, z1, z2, z3):
-    width, fit = _fits(e)
-    return _source("estimate", width, tuple(o.kind for o in fit))
+    width, kinds = _fits(_width(e))
+    return _DISPATCH["estimate"].compiled_body(width, kinds=kinds)
 
 
 @overload(rates, jit_options=_JIT_OPTIONS)
 def _rates(kind, p, e, s, u, t):
-    width, fit = _fits(e)
-    return _source("rates", width, tuple(o.kind for o in fit))
+    width, kinds = _fits(_width(e))
+    return _DISPATCH["rates"].compiled_body(width, kinds=kinds)
 
 
 @overload(stiffness, jit_options=_JIT_OPTIONS)
 def _stiffness(kind, p, e, u, t):
-    width, fit = _fits(e)
-    return _source("stiffness", width, tuple(o.kind for o in fit))
+    width, kinds = _fits(_width(e))
+    return _DISPATCH["stiffness"].compiled_body(width, kinds=kinds)
 
 
 @overload(derivative, jit_options={"error_model": "numpy"})

@@ -46,3 +46,9 @@ class StateFeedback(Frozen):
     def stiffness(self, umax: float, norm: Normalisation | None = None) -> np.ndarray:
         """Eigenvalues the integrator must resolve (none)."""
         return np.zeros(0)
+
+
+# the "no observer" case in the engine's dispatch (its estimate is the true z)
+from . import ObserverKind, register  # noqa: E402 — the registry is defined before this module is imported
+
+register(ObserverKind(STATE_FEEDBACK, "state_feedback", StateFeedback.n_states, truth=True, config=StateFeedback))

@@ -101,3 +101,9 @@ def local_stiffness(p, e, u, t):
     """No bound: the right-hand side is not Lipschitz at ``w1 = ρ`` (see the module doc); the step
     sets the size of the chattering, not the stability. Returns 0."""
     return 0.0
+
+
+from . import ObserverKind, register  # noqa: E402 — the registry is defined before this module is imported
+
+register(ObserverKind(DIFFERENTIATOR, "differentiator", SuperTwistingDifferentiator.n_states, rates, estimate,
+                      feeds_back_input=False, config=SuperTwistingDifferentiator))

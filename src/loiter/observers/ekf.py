@@ -350,3 +350,8 @@ def covariance_step(p, x11, x12, x13, x22, x23, x33, u, h):
     b = _measurement(a[0], a[1], a[2], a[3], a[4], a[5], ri, h)
     c = _lyapunov(b[0], b[1], b[2], b[3], b[4], b[5], u, q, 0.5 * h)
     return c[0] / (sg * sg), c[1] / sg, c[2] / sg, c[3], c[4], c[5]
+
+
+from . import ObserverKind, register  # noqa: E402 — the registry is defined before this module is imported
+
+register(ObserverKind(EKF, "ekf", EKFObserver.n_states, rates, local_stiffness=local_stiffness, config=EKFObserver))

@@ -204,3 +204,9 @@ def local_stiffness(p, e, u, t):
     k1, k2, k3 = gain(e)
     au = abs(u)
     return max(error_matrix_radius(k1, k2, k3, u), p[0] + 2.0 * au)
+
+
+from . import ObserverKind, register  # noqa: E402 — the registry is defined before this module is imported
+
+register(ObserverKind(KALMAN_LIKE, "kalman_like", KalmanLikeObserver.n_states, rates,
+                      local_stiffness=local_stiffness, config=KalmanLikeObserver))

@@ -79,3 +79,7 @@ def local_stiffness(p, e, u, t):
     return max(luenberger_alpha(p, t), abs(u)) + 2.0
 
 
+from . import ObserverKind, register  # noqa: E402 — the registry is defined before this module is imported
+
+register(ObserverKind(LUENBERGER, "luenberger", LuenbergerObserver.n_states, rates,
+                      local_stiffness=local_stiffness, config=LuenbergerObserver))

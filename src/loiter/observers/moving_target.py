@@ -366,3 +366,13 @@ def engine_stiffness_cv(p, e, u, t):
 @jit
 def engine_stiffness_ca(p, e, u, t):
     return K.stiffness_ca_body(p[P_THETA], p[P_CONTINUOUS], e, u, 1.0, 0.0)
+
+
+# the engine's dispatch: the body-frame continuous forms (docs/moving-target.md), one kind per lift
+# (one config class: its ``lift`` field picks the kind it packs)
+from . import ObserverKind, register  # noqa: E402 — the registry is defined before this module is imported
+
+register(ObserverKind(MT_CV_BODY, "moving_target", n_total(7), engine_rates_cv, local_stiffness=engine_stiffness_cv,
+                      config=MovingTargetObserver))
+register(ObserverKind(MT_CA_BODY, "moving_target_constant_acceleration", n_total(11), engine_rates_ca,
+                      local_stiffness=engine_stiffness_ca))
