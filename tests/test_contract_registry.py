@@ -47,7 +47,7 @@ def test_every_target_kind_packs_its_kind_and_target_state_serves_it():
         assert targets.target_state(kind, p, 1.5) == got  # the plain dispatch
         assert _compiled_target_state(kind, p, 1.5) == got  # the generated one
     assert [e.name for e in sensor.SENSORS] == list(sensor.KINDS)
-    assert len(wind.WIND_MODELS) == 1 and len(vehicle.VEHICLE_MODELS) == 1
+    assert [e.name for e in wind.WIND_MODELS] == ["steady"] and len(vehicle.VEHICLE_MODELS) == 1
 
 
 @numba.njit
@@ -67,8 +67,12 @@ def test_a_registry_refuses_a_kind_or_a_name_taken_and_a_closed_one_refuses_outs
     def state(p, t):
         return 0.0, 0.0, 0.0, 0.0
 
-    with pytest.raises(RuntimeError, match="wind model kinds are fixed \\(the engine has one wind model\\)"):
-        wind.WIND_MODELS.add(ComponentKind(9, "gusts", None, state))
+    with pytest.raises(RuntimeError, match="vehicle model kinds are fixed"):
+        vehicle.VEHICLE_MODELS.add(ComponentKind(9, "bicycle", None, state))
+    with pytest.raises(ValueError, match="wind model kind 0 is taken by 'steady'"):
+        wind.register(ComponentKind(0, "gusts", None, state))
+    with pytest.raises(ValueError, match="must subclass loiter.wind.Wind"):
+        wind.register(ComponentKind(9, "gusts", targets.CircleTarget, state))
     with pytest.raises(ValueError, match="function must be a compiled state"):
         targets.register(ComponentKind(9, "spiral", None, None))
     with pytest.raises(ValueError, match="guidance law kind 1 is taken by 'smooth'"):

@@ -1,17 +1,21 @@
-"""A guidance law, an observer and a target added from outside the package, through the public
-contract only (``loiter.guidance.register`` / ``LawKind``, ``loiter.observers.register`` /
-``ObserverKind``, ``loiter.targets.register`` / ``ComponentKind``): no other file is edited.
+"""A guidance law, an observer, a target and a wind field added from outside the package, through
+the public contract only (``loiter.guidance.register`` / ``LawKind``, ``loiter.observers.register``
+/ ``ObserverKind``, ``loiter.targets.register`` and ``loiter.wind.register`` / ``ComponentKind``): no
+other file is edited.
 
 * the toy law: a proportional law on the estimate's ``ẑ2 = x~``, ``u = σ sat(1 + k ẑ2, umax)``
   (with ``V = x̄² + ȳ²`` of docs/theory.md §4, ``V' = 2 x̄ (1 - u) = -2k x̄²`` where unsaturated);
 * the toy observer: the paper's observer, eq. (8), with one extra decoupled state ``q' = -a q``, a
   decaying bias on its output ``ẑ2`` (so the fourth state is seen by the law and in the recording);
-* the toy target: a slow weave, ``(x0 + vx t, y0 + a sin(ω t))``.
+* the toy target: a slow weave, ``(x0 + vx t, y0 + a sin(ω t))``;
+* the toy wind: a gust field, ``w(x, y, t) = a (sin(k y + ω t), cos(k x))``, varying in space and time;
+* the toy range sensor's measurement model: ``m = ln ρ`` (its noise in nepers), ``s = exp(2m)``.
 
 The components are registered in a child process (:func:`register_toys`): a registration keys
 the compiled-kernel cache of the process that makes it, and the suite's own processes keep theirs.
-The child flies the toy pair in :func:`loiter.simulate` and in the fixed-kinds kernel
-(:func:`loiter.engine.kernel_for`); the parent integrates the same equations with SciPy.
+The child flies the toy pair (in still air and in the toy wind) in :func:`loiter.simulate` and in
+the fixed-kinds kernel (:func:`loiter.engine.kernel_for`); the parent integrates the same equations
+with SciPy.
 """
 
 from __future__ import annotations
@@ -32,10 +36,11 @@ from scipy.integrate import solve_ivp
 
 import loiter
 from loiter import guidance, observers
+from loiter.wind import Wind
 
 HERE = Path(__file__).resolve().parent
 
-TOY_LAW, TOY_OBSERVER, TOY_TARGET = 77, 78, 75
+TOY_LAW, TOY_OBSERVER, TOY_TARGET, TOY_WIND, TOY_SENSOR = 77, 78, 75, 74, 73
 
 
 # --- the toy law -----------------------------------------------------------------------------
@@ -129,11 +134,53 @@ def toy_target_state(p, t):
     return p[0] * t, p[1] * np.sin(p[2] * t), p[0], p[1] * p[2] * np.cos(p[2] * t)
 
 
+# --- the toy wind ----------------------------------------------------------------------------
+
+class ToyGustField(Wind):
+    """``amplitude (sin(wavenumber y + omega t), cos(wavenumber x))`` [m/s, 1/m, rad/s], on top of the
+    steady ``velocity`` it inherits (and the gust process, off here)."""
+
+    kind: Literal["toy_gust_field"] = "toy_gust_field"
+    amplitude: float = 0.1
+    wavenumber: float = 0.5
+    omega: float = 0.2
+
+    def pack(self, norm):
+        from loiter import wind
+
+        p = super().pack(norm)
+        p[wind.I_KIND] = TOY_WIND
+        f = wind.FIRST_WIND_PARAM
+        p[f:f + 3] = self.amplitude / norm.speed, self.wavenumber * norm.length, self.omega * norm.time
+        return p
+
+
+@numba.njit
+def toy_wind_velocity(p, x, y, t):
+    return (p[0] + p[5] * np.sin(p[6] * y + p[7] * t), p[1] + p[5] * np.cos(p[6] * x))
+
+
+# --- the toy range sensor's measurement model: the log of the range, its noise in nepers ------
+
+@numba.njit
+def toy_log_range(p, rho2):
+    return 0.5 * np.log(rho2)
+
+
+@numba.njit
+def toy_from_log_range(p, m):
+    return np.exp(2.0 * m)
+
+
 def register_toys():
-    """Register the toy law, observer and target (what a user's module does when it is imported)."""
-    from loiter import targets
+    """Register the toy law, observer, target, wind and measurement model (what a user's module does
+    when it is imported)."""
+    from loiter import sensor, targets, wind
 
     targets.register(targets.ComponentKind(TOY_TARGET, "toy_weave", ToyWeavingTarget, toy_target_state))
+    wind.register(wind.ComponentKind(TOY_WIND, "toy_gust_field", ToyGustField, toy_wind_velocity))
+    sensor.register(sensor.MeasurementKind(TOY_SENSOR, "toy_log_range", toy_log_range, toy_from_log_range,
+                                           length_power=0))
     guidance.register(guidance.LawKind(TOY_LAW, "toy_proportional", "estimate", toy_control, ("z2",),
                                        config=ToyProportionalLaw))
     observers.register(observers.ObserverKind(TOY_OBSERVER, "toy_biased", 4, toy_rates, toy_estimate,
@@ -191,6 +238,23 @@ CHILD = textwrap.dedent("""
     status = np.zeros(n, dtype=np.int8)
     kernel = engine.kernel_for(pre.tk, pre.ek, pre.lk, pre.width)
     kernel(pre.args(pre.y0, np.arange(n, dtype=np.int64)), rec, met, status)
+    gusty = sc.replace(wind={{"kind": "toy_gust_field"}})
+    gf = simulate(gusty)
+    gf_half = simulate(gusty.replace(**{{"run.dt": "0.01 s", "run.stride": 50}}))
+    gpre = Prepared(gusty)
+    # the toy measurement model, sampled at 5 Hz: noise-free against the squared range sampled alike,
+    # and one noisy sample against its formula (the noise draw is the sensor's own, loiter.rng)
+    from loiter import rng, sensor
+    sampled = {{"rate": "5 Hz"}}
+    logr = simulate(sc.replace(sensor={{"kind": "toy_log_range", **sampled}}))
+    sq = simulate(sc.replace(sensor={{"kind": "squared_range", **sampled}}))
+    noisy = sc.replace(sensor={{"kind": "toy_log_range", "noise_std": 0.01, **sampled}})
+    sp = noisy.sensor.pack(noisy.normalisation())
+    s_got = sensor.sample(sp, 2.25, np.uint64(7), np.int64(1), np.int64(4))[0]
+    s_want = float(np.exp(2.0 * (0.5 * np.log(2.25) + 0.01 * rng.normal(np.uint64(7), np.int64(1), np.int64(4),
+                                                                         rng.NOISE_A, rng.NOISE_B))))
+    g_rec, g_met, g_status = np.full_like(rec, np.nan), np.full_like(met, np.nan), np.zeros_like(status)
+    kernel(gpre.args(gpre.y0, np.arange(n, dtype=np.int64)), g_rec, g_met, g_status)
     try:
         guidance.register(guidance.LawKind(79, "toy_late", "estimate", T.toy_control, ("z2",)))
         again = "accepted"
@@ -202,22 +266,31 @@ CHILD = textwrap.dedent("""
              w_x=wv.x.values, w_y=wv.y.values, w_theta=wv.theta.values, w_zhat=wv.zhat.values,
              w_x_half=wv_half.x.values, w_y_half=wv_half.y.values, w_theta_half=wv_half.theta.values,
              w_zhat_half=wv_half.zhat.values, w_tx=wv.target_x.values, w_ty=wv.target_y.values,
+             g_x=gf.x.values, g_y=gf.y.values, g_theta=gf.theta.values, g_zhat=gf.zhat.values,
+             g_status=gf.status.values, g_x_half=gf_half.x.values, g_y_half=gf_half.y.values,
+             g_theta_half=gf_half.theta.values, g_zhat_half=gf_half.zhat.values, g_fixed=g_rec,
+             g_fixed_status=g_status, g_wind=gpre.wind[0],
              R=float(ds.attrs["loiter_radius_m"]), T=float(ds.attrs["time_scale_s"]))
-    print(json.dumps({{"again": again}}))
+    print(json.dumps({{"again": again, "sensor_kind": float(sp[1]), "s_got": float(s_got), "s_want": s_want,
+                      "log_vs_squared": float(np.max(np.abs(logr.x.values - sq.x.values))),
+                      "log_finite": bool(np.all(np.isfinite(logr.x.values)))}}))
 """)
 
 
-def reference(y0, t_eval, alpha=3.0, decay=0.5, gain=1.5, umax=2.0, target=lambda t: (0.0, 0.0)):
+def reference(y0, t_eval, alpha=3.0, decay=0.5, gain=1.5, umax=2.0, target=lambda t: (0.0, 0.0),
+              wind=lambda x, y, t: (0.0, 0.0)):
     """The same closed loop (normalised, exact squared range; ``target(t)``: its position, by default
-    fixed at the origin) by SciPy: the world-frame kinematics (paper eq. 1), the toy observer and
-    the toy law."""
+    fixed at the origin; ``wind(x, y, t)``: the wind velocity, by default still air) by SciPy: the
+    world-frame kinematics (paper eq. 1, the wind added to the ground velocity), the toy observer
+    and the toy law."""
     def f(t, y):
         x, yy, th, e1, e2, e3, q = y
         u = min(max(1.0 + gain * (e2 + q), -umax), umax)
         xT, yT = target(t)
+        wx, wy = wind(x, yy, t)
         innov = e1 - ((x - xT) ** 2 + (yy - yT) ** 2)
-        return [np.cos(th), np.sin(th), u, 2.0 * e2 - alpha * innov, u * e3 + 1.0 - 2.0 * innov, -u * e2,
-                -decay * q]
+        return [np.cos(th) + wx, np.sin(th) + wy, u, 2.0 * e2 - alpha * innov, u * e3 + 1.0 - 2.0 * innov,
+                -u * e2, -decay * q]
 
     sol = solve_ivp(f, (0.0, t_eval[-1]), y0, method="DOP853", rtol=1e-11, atol=1e-12, t_eval=t_eval)
     assert sol.success
@@ -287,14 +360,52 @@ def test_the_toy_target_is_flown_as_registered(flown):
     assert all(h < f / 2 for f, h in zip(errors[""], errors["_half"])), errors
 
 
-def test_the_fixed_kinds_kernel_gives_simulates_numbers_bitwise(flown):
+def test_the_toy_wind_is_flown_as_registered(flown):
+    """The toy pair in the toy gust field: the packed row is the toy's, and the loop matches SciPy's
+    with the same wind field added to the ground velocity (the error falling with the step)."""
     d, _ = flown
-    rec = d["fixed"]
+    R, T = d["R"], d["T"]
+    a, k, om = 0.1 / (R / T), 0.5 * R, 0.2 * T  # normalised: speed R/T, length R, time T
+    np.testing.assert_allclose(d["g_wind"][5:8], [a, k, om], rtol=1e-15)
+    assert d["g_wind"][4] == TOY_WIND
+    tn = d["t"] / T
+    errors = {"": [], "_half": []}
+    for run, (pos, head) in enumerate((((3.0, -1.0), 20.0), ((-4.0, 5.0), -110.0))):
+        x0, y0, th0 = pos[0] / R, pos[1] / R, np.radians(head)
+        c, s = np.cos(th0), np.sin(th0)
+        ref = reference([x0, y0, th0, x0 * x0 + y0 * y0, c * x0 + s * y0, -s * x0 + c * y0, 0.4], tn,
+                        wind=lambda x, y, t: (a * np.sin(k * y + om * t), a * np.cos(k * x)))
+        still = reference([x0, y0, th0, x0 * x0 + y0 * y0, c * x0 + s * y0, -s * x0 + c * y0, 0.4], tn)
+        assert np.max(np.abs(ref[0] - still[0])) > 0.1  # the wind moves the flight, by more than the tolerance
+        for tag in errors:
+            got = [d["g_x" + tag][run] / R, d["g_y" + tag][run] / R, d["g_theta" + tag][run],
+                   d["g_zhat" + tag][run, :, 0], d["g_zhat" + tag][run, :, 1], d["g_zhat" + tag][run, :, 2]]
+            want = [ref[0], ref[1], ref[2], ref[3], ref[4] + ref[6], ref[5]]
+            errors[tag].append(max(float(np.max(np.abs(g - w))) for g, w in zip(got, want)))
+    assert max(errors[""]) < 1e-4, errors
+    assert all(h < f / 2 for f, h in zip(errors[""], errors["_half"])), errors
+
+
+def test_the_toy_measurement_model_is_flown_as_registered(flown):
+    """The toy sensor packs its kind, the compiled sampler applies it (noise added to ln ρ), and a
+    noise-free flight on it is the flight on the squared range sampled alike, to rounding."""
+    _, msg = flown
+    assert msg["sensor_kind"] == TOY_SENSOR
+    assert msg["s_got"] != 2.25 and abs(msg["s_got"] - msg["s_want"]) <= 1e-13 * msg["s_want"], msg
+    assert msg["log_finite"] and msg["log_vs_squared"] < 1e-9, msg
+
+
+def test_the_fixed_kinds_kernel_gives_simulates_numbers_bitwise(flown):
+    """Still air and the toy wind: the kernel compiled for the toy kinds records simulate()'s numbers."""
+    d, _ = flown
     from loiter.engine import layout
 
-    assert np.array_equal(d["fixed_status"], d["status"])
-    assert np.array_equal(rec[..., layout.REC_X] * d["R"], d["x"])
-    assert np.array_equal(rec[..., layout.REC_ZHAT1:layout.REC_ZHAT3 + 1], d["zhat"])
+    for tag in ("", "g_"):
+        rec = d[tag + "fixed"]
+        assert np.array_equal(d[tag + "fixed_status"], d[tag + "status"])
+        assert np.array_equal(rec[..., layout.REC_X] * d["R"], d[tag + "x"])
+        assert np.array_equal(rec[..., layout.REC_Y] * d["R"], d[tag + "y"])
+        assert np.array_equal(rec[..., layout.REC_ZHAT1:layout.REC_ZHAT3 + 1], d[tag + "zhat"])
 
 
 def test_a_second_registration_is_refused_once_the_engine_is_compiled(flown):
@@ -358,14 +469,14 @@ CACHE_CHILD = textwrap.dedent("""
     import numpy as np
     sys.path.insert(0, {where!r})
     import toy_law_module
-    from loiter import engine
+    from loiter import engine, wind
     from loiter.guidance.base import base_params
     width = engine.state_width(0)
     y = np.zeros(width); y[engine.IX], y[engine.IC] = 2.0, 1.0
     dy = np.zeros(width)
     lp = base_params(1.0, 2.0); lp[4] = 0.25
     u = engine.derivative(0.0, y, dy, 0.0, True, 0.0, 0.0, np.array([2.0, 0.0, np.inf, 0.0]), 0, np.zeros(131),
-                          np.zeros(4), 0, np.zeros(16), 76, lp, (0.0,) * width)[0]
+                          np.zeros(wind.N_PARAMS), 0, np.zeros(16), 76, lp, (0.0,) * width)[0]
     print(repr(float(u)))
 """)
 

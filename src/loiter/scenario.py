@@ -29,7 +29,7 @@ from .sensor import RangeSensor
 from .targets import FixedTarget, Target
 from .units import Normalisation, to_si
 from .vehicle import Vehicle
-from .wind import Wind
+from .wind import Wind, WindModel
 
 
 def _quantities(value, dimension: str, field: str, vector: bool):
@@ -149,7 +149,8 @@ class Run(Frozen):
 #: follow a turn at the loiter rate
 RK4_TURN_LIMIT = 2.0 * math.sqrt(2.0)
 
-_DEFAULT_KINDS = (("target", "kind", "fixed"), ("observer", "kind", "luenberger"), ("guidance", "law", "smooth"))
+_DEFAULT_KINDS = (("target", "kind", "fixed"), ("wind", "kind", "steady"), ("observer", "kind", "luenberger"),
+                  ("guidance", "law", "smooth"))
 
 
 class Scenario(Frozen):
@@ -160,7 +161,7 @@ class Scenario(Frozen):
     description: str = ""
     vehicle: Vehicle = Vehicle(speed="50 mph", bank_limit="25 deg")
     target: Target = FixedTarget()
-    wind: Wind = Wind()
+    wind: WindModel = Wind()
     sensor: RangeSensor = RangeSensor()
     observer: Observer = LuenbergerObserver()
     guidance: Guidance = SmoothLaw()
@@ -209,6 +210,9 @@ class Scenario(Frozen):
         if self.vehicle.model == "dubins" and self.wind.turbulence != "none":
             raise ValueError("wind.turbulence needs vehicle.model = 'jsbsim' (the kinematic model has "
                              "gust_std for gusts)")
+        if self.vehicle.model == "jsbsim" and self.wind.kind != "steady":
+            raise ValueError(f"wind.kind: a JSBSim aircraft flies in a steady wind (and its turbulence); "
+                             f"kind = {self.wind.kind!r} is a field of the kinematic engine")
         if self.vehicle.model == "jsbsim":
             from .aircraft.flight import check_scenario
 

@@ -86,6 +86,9 @@ class _Reduced:
         if sc.target.kind != "fixed":
             raise ConfigError(f"target.kind = {sc.target.kind!r}: the linearisation is about the loiter circle "
                               "of a fixed target (kind = 'fixed'), the equilibrium of the reduced system")
+        if sc.wind.kind != "steady":
+            raise ConfigError(f"wind.kind = {sc.wind.kind!r}: the linearisation needs still air (kind = 'steady', "
+                              "velocity = [0, 0], gust_std = 0)")
         if any(v != 0.0 for v in sc.wind.velocity) or sc.wind.gust_std != 0.0:
             raise ConfigError("wind: the linearisation needs still air (wind.velocity = [0, 0], wind.gust_std = 0); "
                               "wind enters the linear model as its input instead")

@@ -47,6 +47,9 @@ def _prepared(scenario, guidance):
     if not sc.sensor.continuous:
         raise ConfigError(f"sensor.rate = {sc.sensor.rate:g} Hz: to_nlsys is the loop with the continuous, exact "
                           "measurement (sensor.rate = 0); a sampled sensor is flown by loiter.simulate")
+    if sc.wind.kind != "steady":
+        raise ConfigError(f"wind.kind = {sc.wind.kind!r}: to_nlsys takes the steady wind only (its velocity "
+                          "and the inputs wind_x, wind_y)")
     if sc.wind.gust_std != 0.0:
         raise ConfigError("wind.gust_std: gusts are a discrete process of the engine; to_nlsys needs 0 "
                           "(feed a wind through the inputs wind_x, wind_y instead)")

@@ -11,24 +11,24 @@ from .. import observers, sensor, vehicle
 from .. import wind as wind_model
 from .._jit import jit
 from ..dynamics import rotate_compiled as rotate
-from ..guidance import base as law_base
 from ..guidance import control as guidance_control
 from ..guidance import loop_rate as guidance_loop_rate
+from ..guidance.contract import sampled as guidance_sampled
 from ..guidance.relative import factor_bound as relative_factor_bound
 from ..guidance.relative import relative_inputs, relative_output
-from ..guidance.time_optimal import TIME_OPTIMAL
 from ..targets import target_state
-from ..wind import gust_update
+from ..wind import gust_update, wind_velocity
 from .layout import IC, IE, IS, IW, IX, IY
 from .tuples import load
 
 
 @jit
 def sampled(lk, lp):
-    """Whether the law ``lk`` is sampled and held: the time-optimal law with a guidance rate (its
-    ``lp[I_SAMPLE] > 0``). A compile-time ``False`` for every other law in the kernels compiled for
-    fixed kinds, so their code is the per-stage engine's."""
-    return lk == TIME_OPTIMAL and lp[law_base.I_SAMPLE] > 0.0
+    """Whether the law ``lk`` is sampled and held: a law that declares ``sampled``
+    (:class:`loiter.guidance.LawKind`) with a guidance rate (its ``lp[I_SAMPLE] > 0``). A
+    compile-time ``False`` for every other law in the kernels compiled for fixed kinds, so their
+    code is the per-stage engine's."""
+    return guidance_sampled(lk, lp)
 
 
 @jit
@@ -62,8 +62,9 @@ def rhs_held(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp
     sn = y[IS]
     xt, yt = rotate(c, sn, px, py)  # paper eq. (3)
     rho2 = px * px + py * py
-    wx = wind[wind_model.I_VX] + gx
-    wy = wind[wind_model.I_VY] + gy
+    wvx, wvy = wind_velocity(wind[wind_model.I_KIND], wind, y[IX], y[IY], t)
+    wx = wvx + gx
+    wy = wvy + gy
     rvx = c + wx - vTx
     rvy = sn + wy - vTy
     e = y[IE:]
