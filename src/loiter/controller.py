@@ -48,6 +48,7 @@ from .errors import ConfigError
 from .guidance import CustomLaw, gvf, l1, vector_field
 from .scenario import Scenario, scenario_from_dict
 from .units import G0
+from .wind import N_PARAMS as WIND_PARAMS
 
 #: where the EKF's six covariance entries sit in the state tuple
 _P0, _P1 = engine.IE + ekf.X11, engine.IE + ekf.X11 + 6
@@ -62,7 +63,14 @@ def _hold_covariance(ys, y, ek, ep, w, h):
     """The stage state ``ys`` with the EKF's covariance replaced as the lanes do
     (:func:`loiter.engine.lanes._hold_covariance`): ``P`` of the step's start ``y`` advanced over
     ``h`` by :func:`loiter.observers.ekf.covariance_step` with the stage's flown turn rate ``w``
-    held. Every other observer: ``ys`` as it is."""
+    held. Every other observer: ``ys`` as it is.
+
+    The rule is one, :func:`~loiter.observers.ekf.covariance_step`; this function and the lanes'
+    differ only in where the state sits. Here it is an immutable tuple (a new tuple is returned);
+    in the lanes it is six strided rows of the lane workspace, written in place. One function for
+    both would make the lanes gather the stage state into a tuple and scatter it back at every
+    stage (or this one write into an array), for six numbers whose step is already shared — so
+    there are two, and a change of the rule goes into ``covariance_step``, which both call."""
     if ek == ekf.EKF:
         j = engine.IE + ekf.X11
         x = covariance_step(ep, y[j], y[j + 1], y[j + 2], y[j + 3], y[j + 4], y[j + 5], w, h)
@@ -207,7 +215,7 @@ class Controller:
         self._veh_meas = np.array([self._veh[0], 1.0, np.inf, 0.0])
         self._tk, tp = sc.target.pack(norm)
         self._tp = tp
-        self._wind = np.zeros(4)  # the wind enters only the true motion, which the controller lacks
+        self._wind = np.zeros(WIND_PARAMS)  # still air (kind 0, steady): the wind enters only the true motion
         self._sp = sc.sensor.pack(norm)
         self._dt = sc.run.dt / norm.time
 
