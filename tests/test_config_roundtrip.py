@@ -283,7 +283,7 @@ def _si_in_data(obj: Frozen) -> None:
     for name, info in type(obj).model_fields.items():
         value, key = getattr(obj, name), info.alias or name
         dim = _dimension(info.metadata, info.annotation)
-        if value is None:
+        if value is None or info.exclude:  # unset, or a default tag the data leaves out (wind.kind)
             assert key not in data
             continue
         written = data[key]

@@ -7,7 +7,8 @@ component kind and refuses a kind or a name taken, a config class whose tag is n
 registration once the engine's dispatch over the kinds was compiled (it would be missed). A
 registration from outside the package keys the compiled-kernel disk cache on the registering
 module's sources (:func:`loiter._jit.key_on_components`), so that machine code compiled with one
-set of components is never loaded with another.
+set of components is never loaded with another. :class:`Dispatch` writes the engine's dispatch over
+a registry's kinds (one generator for every component kind).
 
 :func:`config_field` is the scenario field of a section (``[guidance]``, ``[observer]``, ...): a
 table is validated by the config class registered under its tag (``law = "..."``, ``kind = "..."``),
@@ -205,10 +206,11 @@ class Dispatch:
 
 @dataclass(frozen=True)
 class ComponentKind:
-    """The contract of a component whose kinds one hand-written compiled function serves (targets,
-    sensors, wind, vehicle): its integer ``kind`` (what its config packs), its ``name``, its config
-    class ``config`` (validated fields and ``pack(norm) -> ...``; ``None`` where one class packs
-    several kinds by a field) and ``function``, the compiled function the engine calls for it."""
+    """The contract of a component given by one compiled function (a target's ``state(p, t)``, a
+    wind field's ``velocity(p, x, y, t)``, the vehicle's ``turn_rate``): its integer ``kind`` (what
+    its config packs), its ``name``, its config class ``config`` (validated fields and
+    ``pack(norm) -> ...``; ``None`` where one class packs several kinds by a field) and
+    ``function``, the compiled function the engine calls for it."""
 
     kind: int
     name: str
