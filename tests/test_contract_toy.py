@@ -442,6 +442,20 @@ def test_the_toy_configs_are_accepted_by_the_scenario_and_the_registries_refuse_
                 assert want in str(exc), (str(exc), want)
             else:
                 raise AssertionError(bad)
+        # a wind field other than the steady one: refused where only the steady wind is modelled
+        from loiter.analysis.linearize import linearization
+        from loiter.analysis.nlsys import to_nlsys
+        gusty = Scenario().replace(wind={{"kind": "toy_gust_field"}})
+        assert gusty.wind.kind == "toy_gust_field" and scenario_from_dict(tomllib.loads(gusty.to_toml())) == gusty
+        jsb = {{"model": "jsbsim", "aircraft": "c172x", "speed": "50 m/s", "bank_limit": "25 deg", "altitude": "300 m"}}
+        for call in (lambda: linearization(gusty), lambda: to_nlsys(gusty),
+                     lambda: scenario_from_dict({{"vehicle": jsb, "wind": {{"kind": "toy_gust_field"}}}})):
+            try:
+                call()
+            except ConfigError as exc:
+                assert "wind.kind" in str(exc) and "toy_gust_field" in str(exc), str(exc)
+            else:
+                raise AssertionError("a non-steady wind accepted")
         for entry, want in ((guidance.LawKind(T.TOY_LAW, "other", "estimate", T.toy_control, ("z2",)), "kind 77 is taken"),
                             (guidance.LawKind(5, "toy_proportional", "estimate", T.toy_control, ("z2",)), "name 'toy_proportional' is registered"),
                             (guidance.LawKind(6, "reads_truth", "estimate", T.toy_control, ("xt",)), "must be distinct names from"),
