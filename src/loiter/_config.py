@@ -155,7 +155,7 @@ def _dimension(metadata, annotation):
     return None
 
 
-_UNION_SECTIONS = {"target", "observer", "guidance"}
+_UNION_SECTIONS = {"target", "wind", "observer", "guidance"}
 
 
 def _allowed_keys(model, loc) -> list[str]:
