@@ -9,6 +9,8 @@ global attributes: package version, the full scenario (TOML), seed, integrator.
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +20,60 @@ from .engine import layout
 from ._version import version
 from ._io import atomic_write
 from .metrics import reduced_from_recording
+
+
+class _DaskArrayCheck(type):
+    """``isinstance(x, _DaskArray)``: whether ``x`` is a dask array, answered without importing
+    dask.array: no dask array can exist before that module is imported, so until then the answer
+    is no; afterwards it is dask's own class that answers."""
+
+    def __instancecheck__(cls, obj):
+        mod = sys.modules.get("dask.array")
+        return mod is not None and isinstance(obj, mod.Array)
+
+    def __subclasscheck__(cls, sub):
+        mod = sys.modules.get("dask.array")
+        return mod is not None and issubclass(sub, mod.Array)
+
+
+class _DaskArray(metaclass=_DaskArrayCheck):
+    pass
+
+
+def _defer_dask_array_import() -> None:
+    """Let xarray wrap numpy arrays without importing dask.array.
+
+    xarray asks of every array it wraps (building a dataset, indexing it, encoding it for netCDF)
+    whether it is a dask array, and its answer imports dask.array first: 0.4 s of CPU, a sixth of
+    a warm ``loiter simulate`` (``benchmarks/startup.py``). Its answer is cached per module name in
+    ``xarray.namedarray.pycompat``; this puts there, before xarray's first question, an entry that
+    answers with :class:`_DaskArray` (exact, see there) and imports dask (the package, not its
+    array module) only if asked for its version. Nothing changes once dask.array is imported (a
+    sweep on a Dask cluster), nor when xarray has no such cache (another version: its own
+    answer then, dask.array imported as before)."""
+    try:
+        from xarray.namedarray import pycompat
+    except ImportError:  # pragma: no cover - another layout of xarray: its own answer
+        return
+    cache = getattr(pycompat, "_cached_duck_array_modules", None)
+    base = getattr(pycompat, "DuckArrayModule", None)
+    if (not isinstance(cache, dict) or base is None or "dask" in cache or "dask.array" in sys.modules
+            or importlib.util.find_spec("dask") is None):
+        return
+
+    class _LazyDask(base):
+        def __init__(self):  # nothing imported here (the base class imports the module)
+            pass
+
+        module = property(lambda self: importlib.import_module("dask"))
+        version = property(lambda self: pycompat.Version(self.module.__version__))
+        type = (_DaskArray,)
+        available = True
+
+    cache["dask"] = _LazyDask()
+
+
+_defer_dask_array_import()
 
 _MET_UNITS = {"settle_time": ("s", "time"), "final_radius_error": ("m", "length"),
               "final_reduced_distance": ("R", None), "final_err_norm": ("1", None),

@@ -48,7 +48,7 @@ def command(scenario, alpha, horizon, integrator, direction, no_figure, out, for
         from ..products.flights import fly
         from ..results import status_names
 
-        ds, paths = fly(sc, out, integrator=integrator, figure=not no_figure)
+        ds, paths = fly(sc, out, integrator=integrator, figure=not no_figure, figure_process=True)
     R = ds.attrs["loiter_radius_m"]
     rate = math.degrees(ds.attrs["airspeed_m_per_s"] / R)
     tol = ds.attrs["tolerance"]

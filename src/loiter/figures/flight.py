@@ -7,16 +7,25 @@ point. Bottom: the observer error ``|ẑ - z|`` and the distance to the loiter c
 
 from __future__ import annotations
 
+import os
+import pickle
+import threading
+import traceback
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from .._io import atomic_write
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def plot_flight(ds, run: int = 0, title: str | None = None) -> Figure:
     """A :class:`matplotlib.figure.Figure` of run ``run`` of a :func:`loiter.simulate` result."""
+    from matplotlib.figure import Figure
+
     d = ds.isel(run=run)
     R = float(ds.attrs["loiter_radius_m"])
     sigma = 1.0 if ds.attrs.get("direction", "ccw") == "ccw" else -1.0
@@ -85,3 +94,96 @@ def save_flight(ds, out_dir: str | Path, stem: str = "flight", run: int = 0) -> 
     path = out / f"{stem}.png"
     fig = plot_flight(ds, run)
     return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110))
+
+
+class FlightFigureProcess:
+    """The flight figure drawn in a forked process, on the other core: :func:`save_flight` there,
+    the same figure and file.
+
+    Importing matplotlib and drawing are two thirds of a warm ``loiter simulate``'s CPU time after
+    the simulation's own imports (``benchmarks/startup.py``); started before the simulation, the
+    child imports matplotlib while this process simulates, then draws while this process writes
+    the netCDF file and prints the summary. The dataset goes to the child pickled through a pipe
+    (from a thread: the child may still be importing). :meth:`wait` returns the figure's path or
+    raises ``RuntimeError`` with the child's error; :meth:`cancel` ends the child without a figure.
+
+    Fork it only where no other thread runs (a command's start): :func:`available` says whether
+    the platform forks at all (else draw in-process with :func:`save_flight`).
+    """
+
+    def __init__(self, out_dir: str | Path, stem: str = "flight", run: int = 0):
+        r_data, w_data = os.pipe()
+        r_done, w_done = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: never returns
+            status = 1
+            try:
+                os.close(w_data)
+                os.close(r_done)
+                status = _child(r_data, w_done, Path(out_dir), stem, run)
+            finally:
+                os._exit(status)
+        os.close(r_data)
+        os.close(w_done)
+        self.pid, self._w_data, self._r_done = pid, w_data, r_done
+        self._sender = None
+
+    @staticmethod
+    def available() -> bool:
+        return hasattr(os, "fork")
+
+    def draw(self, ds) -> None:
+        """Send ``ds`` to the child (returns at once; the child draws when it has it)."""
+        data = pickle.dumps(ds, protocol=pickle.HIGHEST_PROTOCOL)
+
+        def send():
+            try:
+                with os.fdopen(self._w_data, "wb") as f:
+                    f.write(data)
+            except OSError:  # the child is gone: wait() reports its error
+                pass
+
+        self._sender = threading.Thread(target=send, daemon=True)
+        self._sender.start()
+
+    def wait(self) -> Path:
+        """The path of the figure the child wrote, once it has (``RuntimeError``: its error)."""
+        if self._sender is None:
+            raise RuntimeError("FlightFigureProcess.wait: draw() was not called")
+        self._sender.join()
+        with os.fdopen(self._r_done, "rb") as f:
+            said = f.read().decode("utf-8", "replace")
+        _, code = os.waitpid(self.pid, 0)
+        if code == 0 and said.startswith("ok "):
+            return Path(said[3:])
+        raise RuntimeError(f"the flight figure was not drawn: {said.strip() or f'exit status {code}'}")
+
+    def cancel(self) -> None:
+        """End the child without a figure (no data sent: it exits at once)."""
+        if self._sender is None:
+            os.close(self._w_data)
+        else:
+            self._sender.join()
+        os.close(self._r_done)
+        os.waitpid(self.pid, 0)
+
+
+def _child(r_data: int, w_done: int, out_dir: Path, stem: str, run: int) -> int:
+    """The forked drawer: import matplotlib's figure and Agg backend, read the pickled dataset,
+    :func:`save_flight`; reports ``ok PATH`` or the error on ``w_done``."""
+    with os.fdopen(w_done, "wb") as done:
+        try:
+            import matplotlib.backends.backend_agg  # savefig's backend, imported before the data comes
+            import matplotlib.figure  # noqa: F401 -- what plot_flight imports
+
+            with os.fdopen(r_data, "rb") as f:
+                data = f.read()
+            if not data:  # cancelled
+                return 0
+            path = save_flight(pickle.loads(data), out_dir, stem, run)
+            done.write(f"ok {path}".encode())
+            return 0
+        except BaseException as exc:  # noqa: BLE001 -- reported to the parent, which raises
+            last = traceback.format_exception_only(type(exc), exc)[-1].strip()
+            done.write(last.encode())
+            return 1

@@ -61,19 +61,30 @@ class AnimationNumbers(Numbers):
     bytes: int
 
 
-def fly(scenario, out_dir: str | Path, *, integrator: str | None = None, figure: bool = True):
+def fly(scenario, out_dir: str | Path, *, integrator: str | None = None, figure: bool = True,
+        figure_process: bool = False):
     """Simulate ``scenario``, write ``OUT/result.nc`` and (``figure``) ``OUT/flight.png``.
 
-    Returns ``(dataset, paths written)``.
+    ``figure_process``: draw the figure in a forked process while this one simulates and writes
+    (:class:`loiter.figures.flight.FlightFigureProcess`; the same file) — for a command's start,
+    where no other thread runs. Returns ``(dataset, paths written)``.
     """
-    from ..figures.flight import save_flight
+    from ..figures.flight import FlightFigureProcess, save_flight
     from ..results import write_netcdf
     from ..simulate import simulate
 
-    ds = simulate(scenario, integrator=integrator)
+    painter = FlightFigureProcess(out_dir) if figure and figure_process and FlightFigureProcess.available() else None
+    try:
+        ds = simulate(scenario, integrator=integrator)
+    except BaseException:
+        if painter is not None:
+            painter.cancel()
+        raise
+    if painter is not None:
+        painter.draw(ds)
     paths = [write_netcdf(ds, Path(out_dir) / "result.nc")]
     if figure:
-        paths.append(save_flight(ds, out_dir))
+        paths.append(painter.wait() if painter is not None else save_flight(ds, out_dir))
     return ds, paths
 
 
