@@ -7,7 +7,10 @@ of the child), and the CPU model and load average it ran on: `loiter --help`, an
 and a warm `loiter simulate` of the default scenario, with and without its figure (its compile
 cache warmed by a first, untimed run). ``--cold`` also times the first `loiter simulate` on an
 empty compile cache (a fresh ``LOITER_CACHE_DIR``; one run: it compiles for about a minute of CPU)
-and prints the line it announced the compile with. The CPU times are the numbers to compare on a
+and prints the line it announced the compile with. ``--phases`` prints where a warm simulate's
+time goes, step by step in one fresh process (CPU and wall per step: each import, the first call of
+a compiled function — numba's target set-up and cache load —, the kernel's cache load, the run,
+the dataset, the netCDF write, the figure). The CPU times are the numbers to compare on a
 busy machine. Timings are not tests: nothing here fails a build.
 """
 
@@ -35,10 +38,47 @@ def _time(cmd: list[str]) -> tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+#: the warm `loiter simulate` of the default scenario taken apart, in one fresh process (--phases)
+_PHASES = r"""
+import sys, time
+T = [("start", time.process_time(), time.perf_counter())]
+def mark(name):
+    T.append((name, time.process_time(), time.perf_counter()))
+import numpy; mark("import numpy")
+import numba; mark("import numba")
+import xarray; mark("import xarray (pandas)")
+import loiter.simulate; mark("import loiter.simulate (its modules)")
+from loiter import Scenario, _kernels, engine
+from loiter.simulate import Prepared
+from loiter.targets import target_state
+sc = Scenario(); mark("Scenario()")
+target_state(0, numpy.zeros(8), 0.0); mark("first compiled call (numba's target set-up)")
+pre = Prepared(sc); n = pre.y0.shape[0]; ids = numpy.arange(n)
+rec = numpy.full((n, pre.n_steps // pre.stride + 1, engine.N_REC), numpy.nan)
+met = numpy.full((n, engine.N_MET), numpy.nan); st = numpy.zeros(n, numpy.int8)
+args = (pre.args(pre.y0, ids), rec, met, st); mark("prepare the run")
+k = _kernels.choose(pre.tk, pre.ek, pre.lk, n * pre.n_steps, args, width=pre.width)
+k.compile(_kernels.signature(k, args)); mark("load the kernel from the disk cache")
+k(*args); mark("run (%d steps)" % pre.n_steps)
+from loiter.results import build_dataset, write_netcdf
+ds = build_dataset(sc, pre, rec, met, st, "rk4"); mark("build the dataset")
+write_netcdf(ds, sys.argv[1] + "/result.nc"); mark("write result.nc")
+import matplotlib.figure, matplotlib.backends.backend_agg; mark("import matplotlib")
+from loiter.figures.flight import plot_flight
+fig = plot_flight(ds); mark("lay out the figure")
+fig.savefig(sys.argv[1] + "/flight.png", dpi=110); mark("draw and write flight.png")
+for (_, c0, w0), (name, c1, w1) in zip(T, T[1:]):
+    print(f"  {name:44s} {c1 - c0:7.3f} s CPU {w1 - w0:7.3f} s wall")
+print(f"  {'total':44s} {T[-1][1]:7.3f} s CPU {T[-1][2] - T[0][2]:7.3f} s wall "
+      f"({'fixed-kinds' if k is engine.kernel_for(pre.tk, pre.ek, pre.lk) else 'generic'} kernel)")
+"""
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=10, help="timed runs per command (default 10)")
     ap.add_argument("--cold", action="store_true", help="also time a first simulate on an empty compile cache")
+    ap.add_argument("--phases", action="store_true", help="also take a warm simulate apart, step by step")
     args = ap.parse_args(argv)
     if args.runs < 1:
         print("error: --runs: must be >= 1", file=sys.stderr)
@@ -61,6 +101,10 @@ def main(argv=None) -> int:
         walls, cpus = [w for w, _ in runs], [c for _, c in runs]
         print(f"{name:48s} {statistics.median(walls):11.3f}s {min(walls):7.3f}s {max(walls):7.3f}s "
               f"{statistics.median(cpus):10.3f}s")
+    if args.phases:
+        print("a warm simulate, step by step (one fresh process; the same work as `loiter simulate`):")
+        print(subprocess.run([sys.executable, "-c", _PHASES, str(out)], capture_output=True, text=True,
+                             check=True).stdout.rstrip())
     if args.cold:
         with tempfile.TemporaryDirectory(prefix="loiter-cold-cache-") as cache:
             env = {**os.environ, "LOITER_CACHE_DIR": cache, "LOITER_BACKGROUND_COMPILE": "0"}

@@ -3,12 +3,14 @@ same file as drawn in-process, its errors raised in the parent, a cancelled one 
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from loiter import Scenario, simulate
 from loiter.figures.flight import FlightFigureProcess, save_flight
 
-pytestmark = pytest.mark.skipif(not FlightFigureProcess.available(), reason="the platform cannot fork")
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="the platform cannot fork")
 
 
 @pytest.fixture(scope="module")

@@ -33,22 +33,32 @@ def command(scenario, alpha, horizon, integrator, direction, no_figure, out, for
     OUT/result.nc (xarray/netCDF) and OUT/flight.png (the layout of the paper's Figures 2-4).
     """
     guard = OutDir(out, force=force)
-    sc = load_scenario_arg(scenario)
-    over = {}
-    if alpha is not None:
-        over["observer.alpha"] = alpha
-    if horizon is not None:
-        over["run.horizon"] = horizon.seconds(sc.normalisation().time)
-    if direction is not None:
-        over["guidance.direction"] = direction
-    if over:
-        sc = sc.replace(**over)
-    with guard:
-        from ..metrics import settle_time
-        from ..products.flights import fly
-        from ..results import status_names
+    # the figure is drawn in a process of its own, started first: it imports matplotlib while this
+    # one loads the scenario and simulates (loiter.figures.flight.FlightFigureProcess)
+    from ..figures.flight import FlightFigureProcess
 
-        ds, paths = fly(sc, out, integrator=integrator, figure=not no_figure, figure_process=True)
+    painter = FlightFigureProcess.start(out) if not no_figure else None
+    try:
+        sc = load_scenario_arg(scenario)
+        over = {}
+        if alpha is not None:
+            over["observer.alpha"] = alpha
+        if horizon is not None:
+            over["run.horizon"] = horizon.seconds(sc.normalisation().time)
+        if direction is not None:
+            over["guidance.direction"] = direction
+        if over:
+            sc = sc.replace(**over)
+        with guard:
+            from ..metrics import settle_time
+            from ..products.flights import fly
+            from ..results import status_names
+
+            ds, paths = fly(sc, out, integrator=integrator, figure=not no_figure, painter=painter)
+            painter = None
+    finally:
+        if painter is not None:  # no figure to draw (the scenario or the run was refused)
+            painter.cancel()
     R = ds.attrs["loiter_radius_m"]
     rate = math.degrees(ds.attrs["airspeed_m_per_s"] / R)
     tol = ds.attrs["tolerance"]

@@ -100,15 +100,15 @@ class FlightFigureProcess:
     """The flight figure drawn in a forked process, on the other core: :func:`save_flight` there,
     the same figure and file.
 
-    Importing matplotlib and drawing are two thirds of a warm ``loiter simulate``'s CPU time after
-    the simulation's own imports (``benchmarks/startup.py``); started before the simulation, the
-    child imports matplotlib while this process simulates, then draws while this process writes
-    the netCDF file and prints the summary. The dataset goes to the child pickled through a pipe
+    Importing matplotlib and drawing are 1.4 s of a warm ``loiter simulate``'s 3.4 s of CPU
+    (``benchmarks/startup.py --phases``); started first, the child imports matplotlib while this
+    process imports the engine and simulates, then draws while this process writes the netCDF
+    file and prints the summary. The dataset goes to the child pickled through a pipe
     (from a thread: the child may still be importing). :meth:`wait` returns the figure's path or
     raises ``RuntimeError`` with the child's error; :meth:`cancel` ends the child without a figure.
 
-    Fork it only where no other thread runs (a command's start): :func:`available` says whether
-    the platform forks at all (else draw in-process with :func:`save_flight`).
+    Start it where no other thread runs, a command's start (:meth:`start`, which gives None where
+    :meth:`available` says no: then draw in-process with :func:`save_flight`).
     """
 
     def __init__(self, out_dir: str | Path, stem: str = "flight", run: int = 0):
@@ -130,7 +130,14 @@ class FlightFigureProcess:
 
     @staticmethod
     def available() -> bool:
-        return hasattr(os, "fork")
+        """Whether a process can be forked here: a platform that forks, and no other Python thread
+        running (a forked child has only the forking thread; one holding a lock would hang it)."""
+        return hasattr(os, "fork") and threading.active_count() == 1
+
+    @classmethod
+    def start(cls, out_dir: str | Path, stem: str = "flight", run: int = 0):
+        """A started drawer, or None where :meth:`available` says no (draw in-process then)."""
+        return cls(out_dir, stem, run) if cls.available() else None
 
     def draw(self, ds) -> None:
         """Send ``ds`` to the child (returns at once; the child draws when it has it)."""

@@ -61,25 +61,18 @@ class AnimationNumbers(Numbers):
     bytes: int
 
 
-def fly(scenario, out_dir: str | Path, *, integrator: str | None = None, figure: bool = True,
-        figure_process: bool = False):
+def fly(scenario, out_dir: str | Path, *, integrator: str | None = None, figure: bool = True, painter=None):
     """Simulate ``scenario``, write ``OUT/result.nc`` and (``figure``) ``OUT/flight.png``.
 
-    ``figure_process``: draw the figure in a forked process while this one simulates and writes
-    (:class:`loiter.figures.flight.FlightFigureProcess`; the same file) — for a command's start,
-    where no other thread runs. Returns ``(dataset, paths written)``.
+    ``painter``: a started :class:`loiter.figures.flight.FlightFigureProcess` for ``out_dir``
+    that draws the figure in its own process (a command starts it first thing; the same file).
+    Returns ``(dataset, paths written)``.
     """
-    from ..figures.flight import FlightFigureProcess, save_flight
+    from ..figures.flight import save_flight
     from ..results import write_netcdf
     from ..simulate import simulate
 
-    painter = FlightFigureProcess(out_dir) if figure and figure_process and FlightFigureProcess.available() else None
-    try:
-        ds = simulate(scenario, integrator=integrator)
-    except BaseException:
-        if painter is not None:
-            painter.cancel()
-        raise
+    ds = simulate(scenario, integrator=integrator)
     if painter is not None:
         painter.draw(ds)
     paths = [write_netcdf(ds, Path(out_dir) / "result.nc")]
