@@ -12,6 +12,7 @@ import pickle
 import threading
 import traceback
 from pathlib import Path
+from types import SimpleNamespace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -22,13 +23,36 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 
+#: the variables of a result the figure draws (one run's rows)
+_DRAWN = ("x", "y", "target_x", "target_y", "xt", "yt", "err_norm", "circle_dist")
+#: the result's attributes it reads
+_ATTRS = ("loiter_radius_m", "direction", "tolerance", "title")
+
+
+def flight_arrays(ds, run: int = 0) -> SimpleNamespace:
+    """What :func:`plot_flight` draws of run ``run`` of a :func:`loiter.simulate` result: numpy
+    arrays and attributes only (no xarray needed to draw them, e.g. in another process)."""
+    if isinstance(ds, SimpleNamespace):
+        return ds
+    n = ds.sizes["run"]
+    if not -n <= run < n:
+        raise IndexError(f"run {run} is out of range: the result has {n} run(s)")
+    comp = [str(c) for c in ds["component"].values]
+    zhat = ds["zhat"].values[run]
+    return SimpleNamespace(**{k: ds[k].values[run] for k in _DRAWN}, zhat2=zhat[:, comp.index("z2")],
+                           zhat3=zhat[:, comp.index("z3")], time=ds["time"].values,
+                           attrs={k: ds.attrs[k] for k in _ATTRS if k in ds.attrs})
+
+
 def plot_flight(ds, run: int = 0, title: str | None = None) -> Figure:
-    """A :class:`matplotlib.figure.Figure` of run ``run`` of a :func:`loiter.simulate` result."""
+    """A :class:`matplotlib.figure.Figure` of run ``run`` of a :func:`loiter.simulate` result (or of
+    its :func:`flight_arrays`)."""
     from matplotlib.figure import Figure
 
-    d = ds.isel(run=run)
-    R = float(ds.attrs["loiter_radius_m"])
-    sigma = 1.0 if ds.attrs.get("direction", "ccw") == "ccw" else -1.0
+    d = flight_arrays(ds, run)
+    attrs = d.attrs
+    R = float(attrs["loiter_radius_m"])
+    sigma = 1.0 if attrs.get("direction", "ccw") == "ccw" else -1.0
     # fixed margins for this one size: a constrained layout lays the figure out by drawing it, which
     # was 60 % of the figure's time (and a third of a warm `loiter simulate`)
     fig = Figure(figsize=(12, 8.5))
@@ -37,7 +61,7 @@ def plot_flight(ds, run: int = 0, title: str | None = None) -> Figure:
     ax = fig.add_subplot(gs[0, 0])
     ax.plot(d.x, d.y, lw=1.0, color="C0", label="drone")
     ax.plot(d.x[0], d.y[0], "o", color="C0", ms=5)
-    tx, ty = d.target_x.values, d.target_y.values
+    tx, ty = d.target_x, d.target_y
     moving = np.nanmax(np.hypot(tx - tx[0], ty - ty[0])) > 1e-9 * R
     if moving:
         ax.plot(tx, ty, "--", lw=1.0, color="C3", label="target")
@@ -54,7 +78,7 @@ def plot_flight(ds, run: int = 0, title: str | None = None) -> Figure:
 
     ax = fig.add_subplot(gs[0, 1])
     ax.plot(d.xt, d.yt, lw=1.0, color="C0", label="true (x~, y~)")
-    ax.plot(d.zhat.sel(component="z2"), d.zhat.sel(component="z3"), lw=1.0, color="C1", alpha=0.8,
+    ax.plot(d.zhat2, d.zhat3, lw=1.0, color="C1", alpha=0.8,
             label="estimate (ẑ2, ẑ3)")
     ax.plot(d.xt[0], d.yt[0], "o", color="C0", ms=5)
     ax.plot(0, -sigma, "*", color="k", ms=12, label="loiter point")
@@ -64,9 +88,9 @@ def plot_flight(ds, run: int = 0, title: str | None = None) -> Figure:
     ax.set_title("reduced state and its estimate (eqs. 4, 8)")
     ax.legend(loc="best", fontsize=8)
 
-    t = d.time.values
+    t = d.time
     ax = fig.add_subplot(gs[1, 0])
-    err = d.err_norm.values
+    err = d.err_norm
     if np.any(np.isfinite(err)):
         ax.semilogy(t, np.maximum(err, 1e-16), color="C1")
     ax.set_xlabel("time [s]")
@@ -75,15 +99,15 @@ def plot_flight(ds, run: int = 0, title: str | None = None) -> Figure:
     ax.grid(True, which="both", alpha=0.3)
 
     ax = fig.add_subplot(gs[1, 1])
-    ax.semilogy(t, np.maximum(np.abs(d.circle_dist.values), 1e-6), color="C0", label="|range - R|")
-    ax.axhline(float(ds.attrs.get("tolerance", 0.01)) * R, color="k", ls=":", lw=1,
-               label=f"{100 * float(ds.attrs.get('tolerance', 0.01)):g} % of R")
+    ax.semilogy(t, np.maximum(np.abs(d.circle_dist), 1e-6), color="C0", label="|range - R|")
+    ax.axhline(float(attrs.get("tolerance", 0.01)) * R, color="k", ls=":", lw=1,
+               label=f"{100 * float(attrs.get('tolerance', 0.01)):g} % of R")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("distance to the loiter circle [m]")
     ax.set_title("loiter error")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    fig.suptitle(title or ds.attrs.get("title", "loiter"))
+    fig.suptitle(title or attrs.get("title", "loiter"))
     return fig
 
 
@@ -103,8 +127,9 @@ class FlightFigureProcess:
     Importing matplotlib and drawing are 1.4 s of a warm ``loiter simulate``'s 3.4 s of CPU
     (``benchmarks/startup.py --phases``); started first, the child imports matplotlib while this
     process imports the engine and simulates, then draws while this process writes the netCDF
-    file and prints the summary. The dataset goes to the child pickled through a pipe
-    (from a thread: the child may still be importing). :meth:`wait` returns the figure's path or
+    file and prints the summary. What the figure draws (:func:`flight_arrays`: numpy arrays, so the
+    child needs no xarray) goes to it pickled through a pipe (from a thread: the child may still be
+    importing). :meth:`wait` returns the figure's path or
     raises ``RuntimeError`` with the child's error; :meth:`cancel` ends the child without a figure.
 
     Start it where no other thread runs, a command's start (:meth:`start`, which gives None where
@@ -125,7 +150,7 @@ class FlightFigureProcess:
                 os._exit(status)
         os.close(r_data)
         os.close(w_done)
-        self.pid, self._w_data, self._r_done = pid, w_data, r_done
+        self.pid, self._w_data, self._r_done, self.run = pid, w_data, r_done, run
         self._sender = None
 
     @staticmethod
@@ -141,7 +166,7 @@ class FlightFigureProcess:
 
     def draw(self, ds) -> None:
         """Send ``ds`` to the child (returns at once; the child draws when it has it)."""
-        data = pickle.dumps(ds, protocol=pickle.HIGHEST_PROTOCOL)
+        data = pickle.dumps(flight_arrays(ds, self.run), protocol=pickle.HIGHEST_PROTOCOL)
 
         def send():
             try:
