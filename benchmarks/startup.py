@@ -10,7 +10,11 @@ empty compile cache (a fresh ``LOITER_CACHE_DIR``; one run: it compiles for abou
 and prints the line it announced the compile with. ``--phases`` prints where a warm simulate's
 time goes, step by step in one fresh process (CPU and wall per step: each import, the first call of
 a compiled function — numba's target set-up and cache load —, the kernel's cache load, the run,
-the dataset, the netCDF write, the figure). The CPU times are the numbers to compare on a
+the dataset, the netCDF write, the figure). ``--compile-profile`` compiles the default simulate's kernel on an
+empty cache in a fresh process and lists the compiled functions by compile time (numba's own
+per-function timers: the time in its compiler lock and, within it, in LLVM, each including the
+functions it compiled on its way; wall seconds) and every function compiled for more than one
+signature. The CPU times are the numbers to compare on a
 busy machine. Timings are not tests: nothing here fails a build.
 """
 
@@ -74,11 +78,38 @@ print(f"  {'total':44s} {T[-1][1]:7.3f} s CPU {T[-1][2] - T[0][2]:7.3f} s wall "
 """
 
 
+#: a cold compile of the default simulate, per compiled function (--compile-profile)
+_COMPILE_PROFILE = r"""
+import time
+c0, w0 = time.process_time(), time.perf_counter()
+from loiter import Scenario, _jit, engine, simulate
+simulate(Scenario())
+rows, sigs = [], {}
+for d in _jit._DISPATCHERS + list(engine.kernels._FIXED_KINDS.values()):
+    name = f"{d.py_func.__module__}.{d.py_func.__qualname__}"
+    for sig, cres in d.overloads.items():
+        t = (getattr(cres, "metadata", None) or {}).get("timers", {})
+        rows.append((t.get("compiler_lock", 0.0), t.get("llvm_lock", 0.0), name))
+        sigs[name] = sigs.get(name, 0) + 1
+rows.sort(reverse=True)
+print(f"  {time.process_time() - c0:.1f} s CPU, {time.perf_counter() - w0:.1f} s wall for the process; "
+      f"{len(rows)} compilations of {len(sigs)} functions")
+print(f"  {'compile s':>10s} {'LLVM s':>8s}  function (wall seconds, each including what it compiled)")
+for cl, ll, name in rows[:12]:
+    print(f"  {cl:10.2f} {ll:8.2f}  {name}")
+more = {k: v for k, v in sigs.items() if v > 1}
+print("  compiled for more than one signature: " + (", ".join(f"{k.split('.')[-1]} x{v}" for k, v in
+      sorted(more.items(), key=lambda kv: -kv[1])) or "none"))
+"""
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=10, help="timed runs per command (default 10)")
     ap.add_argument("--cold", action="store_true", help="also time a first simulate on an empty compile cache")
     ap.add_argument("--phases", action="store_true", help="also take a warm simulate apart, step by step")
+    ap.add_argument("--compile-profile", action="store_true",
+                    help="also compile the default simulate on an empty cache and list its compiled functions")
     args = ap.parse_args(argv)
     if args.runs < 1:
         print("error: --runs: must be >= 1", file=sys.stderr)
@@ -105,6 +136,13 @@ def main(argv=None) -> int:
         print("a warm simulate, step by step (one fresh process; the same work as `loiter simulate`):")
         print(subprocess.run([sys.executable, "-c", _PHASES, str(out)], capture_output=True, text=True,
                              check=True).stdout.rstrip())
+    if args.compile_profile:
+        print("a cold compile of the default simulate, per compiled function:")
+        with tempfile.TemporaryDirectory(prefix="loiter-cold-cache-") as cache:
+            env = {**os.environ, "LOITER_CACHE_DIR": cache, "LOITER_BACKGROUND_COMPILE": "0"}
+            env.pop("NUMBA_CACHE_DIR", None)
+            print(subprocess.run([sys.executable, "-c", _COMPILE_PROFILE], capture_output=True, text=True, env=env,
+                                 check=True).stdout.rstrip())
     if args.cold:
         with tempfile.TemporaryDirectory(prefix="loiter-cold-cache-") as cache:
             env = {**os.environ, "LOITER_CACHE_DIR": cache, "LOITER_BACKGROUND_COMPILE": "0"}
