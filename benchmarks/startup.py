@@ -6,7 +6,7 @@ Prints, for each command, the median / min / max wall time and the median CPU ti
 of the child), and the CPU model and load average it ran on: `loiter --help`, an argument error,
 and a warm `loiter simulate` of the default scenario, with and without its figure (its compile
 cache warmed by a first, untimed run). ``--cold`` also times the first `loiter simulate` on an
-empty compile cache (a fresh ``LOITER_CACHE_DIR``; one run: it compiles for about a minute of CPU)
+empty compile cache (a fresh ``LOITER_CACHE_DIR``; one run: it compiles for about 40 s of CPU)
 and prints the line it announced the compile with. ``--phases`` prints where a warm simulate's
 time goes, step by step in one fresh process (CPU and wall per step: each import, the first call of
 a compiled function — numba's target set-up and cache load —, the kernel's cache load, the run,

@@ -272,25 +272,23 @@ def test_the_compile_notice_says_one_line_once_when_a_compile_outlasts_the_thres
     assert len(lines) == 1 and "loiter.probe.g" in lines[0] and "cached on disk afterwards" in lines[0]
 
 
-def test_no_engine_stage_is_compiled_again_for_a_literal_argument():
-    """numba compiles a callee once more for every literal value it is called with (and for a loop
-    counter's first value): each copy of a stage holds the whole right-hand side. The lane loop
-    passes its constants as np.int64 / np.bool_, so the disk cache of these functions holds no
-    signature with a literal type (read from the cache's index after a run compiled or loaded
-    them; other state widths are other, legitimate signatures). On the code before that change
-    this fails for all of them but stage1 and stage4 (measured: 145 compilations -> 128 for the
-    default simulate, benchmarks/startup.py --compile-profile)."""
+def test_the_lane_refill_is_not_compiled_again_for_a_literal_zero():
+    """numba compiles a callee once more for every literal value it is called with, and for a loop
+    counter's first value: the lane loop's refill (_load_run, the first clock tick it takes and the
+    sensor/wind/target update under it) was compiled two or three times. It passes the lane count
+    and the tick index as np.int64, so the disk cache of these functions holds no signature with a
+    literal type (read from the cache's index after a run compiled or loaded them; other state
+    widths are other, legitimate signatures). The stages keep their literal block index and flag:
+    numba's copies for them vectorise better (382 packed ymm operations in the paper loop's
+    fixed-kinds kernel against 232 with np.int64 / np.bool_ there, measured)."""
     import importlib
 
     lanes = importlib.import_module("loiter.engine.lanes")
     rhs = importlib.import_module("loiter.engine.rhs")  # the module (the package's `rhs` is its function)
     _paper_batch().run()
-    for fn in (lanes.stage1, lanes.stage, lanes.stage4, lanes._load_run, lanes._tick, rhs.rhs_held,
-               rhs.tick_update):
+    for fn in (lanes._load_run, lanes._tick, rhs.tick_update):
         index = fn._cache._cache_file._load_index()  # numba internals: the signatures on disk
         sigs = [str(key[0]) for key in index] + [str(s) for s in fn.overloads]
-        if fn.py_func.__module__.endswith(".rhs"):  # the lane loop's calls: its strided ('A') parameter views
-            sigs = [s for s in sigs if "'A'" in s]  # (rhs.rhs, the reference path's, passes its own arrays)
         assert sigs, f"{fn.py_func.__name__}: neither compiled nor on disk"
         literal = [s for s in sigs if "Literal[" in s]
         assert not literal, f"{fn.py_func.__name__} compiled for literal arguments: {literal[0][:200]}"

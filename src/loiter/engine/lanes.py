@@ -199,7 +199,7 @@ def stage(l, W, a, zeros, block_k, t_offset, c, tk, ek, lk):
     t = W[at(R_STEP, l)] * a.dt
     s_held, cont, gx, gy = _held(W, l)
     k = rhs_held(t + t_offset, load(W, at(state_row(B_YS, width), l), LANES, ns, zeros), s_held, cont, gx, gy, veh,
-                 tk, tp, wind, ek, ep, lk, lp, W[at(R_UHELD, l)], np.bool_(False))[0]
+                 tk, tp, wind, ek, ep, lk, lp, W[at(R_UHELD, l)], False)[0]
     store(W, at(state_row(block_k, width), l), LANES, k, ns)
     store(W, at(state_row(B_YS, width), l), LANES,
           axpy(load(W, at(state_row(B_YOLD, width), l), LANES, ns, zeros), c, k, ns), ns)
@@ -217,7 +217,7 @@ def stage4(l, W, a, zeros, tk, ek, lk):
     step = W[at(R_STEP, l)]
     s_held, cont, gx, gy = _held(W, l)
     k4 = rhs_held((step * dt) + dt, load(W, at(state_row(B_YS, width), l), LANES, ns, zeros), s_held, cont, gx, gy,
-                  veh, tk, tp, wind, ek, ep, lk, lp, W[at(R_UHELD, l)], np.bool_(False))[0]
+                  veh, tk, tp, wind, ek, ep, lk, lp, W[at(R_UHELD, l)], False)[0]
     yn = rk4_sum(load(W, at(state_row(B_YOLD, width), l), LANES, ns, zeros), dt / 6.0,
                  load(W, at(state_row(B_K1, width), l), LANES, ns, zeros), load(W, at(state_row(B_K2, width), l), LANES, ns, zeros),
                  load(W, at(state_row(B_K3, width), l), LANES, ns, zeros), k4, ns)
@@ -399,9 +399,9 @@ def run_group(W, r0, r1, a, zeros, tk, ek, lk, rec, met, status):
     div2 = a.div_radius * a.div_radius
     r_y = state_row(B_Y, width)
     r_yold = state_row(B_YOLD, width)
-    # constants passed on as np.int64 / np.bool_, not literals: numba would compile a callee once
-    # more for each literal value (and once for the loop counter's first value), every copy with
-    # the whole right-hand side in it
+    # the lane count and the first tick's index are passed on as np.int64, not literals: numba would
+    # compile _load_run, _tick and what they call once more for the literal 0 (the stages keep their
+    # literal block and flag: folded by numba, they vectorise better than the int64 ones, measured)
     nl = np.int64(0)
     nxt = r0
     while nl < LANES and nxt < r1:
@@ -412,9 +412,9 @@ def run_group(W, r0, r1, a, zeros, tk, ek, lk, rec, met, status):
         for l in range(nl):
             stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2)
         for l in range(nl):
-            stage(l, W, a, zeros, np.int64(B_K2), 0.5 * dt, 0.5 * dt, tk, ek, lk)
+            stage(l, W, a, zeros, B_K2, 0.5 * dt, 0.5 * dt, tk, ek, lk)
         for l in range(nl):
-            stage(l, W, a, zeros, np.int64(B_K3), 0.5 * dt, dt, tk, ek, lk)
+            stage(l, W, a, zeros, B_K3, 0.5 * dt, dt, tk, ek, lk)
         for l in range(nl):
             stage4(l, W, a, zeros, tk, ek, lk)
         # the lanes that need attention, last first (a finished lane takes the last lane's place)
