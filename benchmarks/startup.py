@@ -85,7 +85,7 @@ c0, w0 = time.process_time(), time.perf_counter()
 from loiter import Scenario, _jit, engine, simulate
 simulate(Scenario())
 rows, sigs = [], {}
-for d in _jit._DISPATCHERS + list(engine.kernels._FIXED_KINDS.values()):
+for d in {id(d): d for d in _jit._DISPATCHERS + list(engine.kernels._FIXED_KINDS.values())}.values():
     name = f"{d.py_func.__module__}.{d.py_func.__qualname__}"
     for sig, cres in d.overloads.items():
         t = (getattr(cres, "metadata", None) or {}).get("timers", {})
