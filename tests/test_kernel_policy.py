@@ -270,3 +270,25 @@ def test_the_compile_notice_says_one_line_once_when_a_compile_outlasts_the_thres
             notice.on_end(event("loiter.probe"))
     lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("compiling")]
     assert len(lines) == 1 and "loiter.probe.g" in lines[0] and "cached on disk afterwards" in lines[0]
+
+
+def test_the_lane_refill_is_not_compiled_again_for_a_literal_zero():
+    """numba compiles a callee once more for every literal value it is called with, and for a loop
+    counter's first value: the lane loop's refill (_load_run, the first clock tick it takes and the
+    sensor/wind/target update under it) was compiled two or three times. It passes the lane count
+    and the tick index as np.int64, so the disk cache of these functions holds no signature with a
+    literal type (read from the cache's index after a run compiled or loaded them; other state
+    widths are other, legitimate signatures). The stages keep their literal block index and flag:
+    numba's copies for them vectorise better (382 packed ymm operations in the paper loop's
+    fixed-kinds kernel against 232 with np.int64 / np.bool_ there, measured)."""
+    import importlib
+
+    lanes = importlib.import_module("loiter.engine.lanes")
+    rhs = importlib.import_module("loiter.engine.rhs")  # the module (the package's `rhs` is its function)
+    _paper_batch().run()
+    for fn in (lanes._load_run, lanes._tick, rhs.tick_update):
+        index = fn._cache._cache_file._load_index()  # numba internals: the signatures on disk
+        sigs = [str(key[0]) for key in index] + [str(s) for s in fn.overloads]
+        assert sigs, f"{fn.py_func.__name__}: neither compiled nor on disk"
+        literal = [s for s in sigs if "Literal[" in s]
+        assert not literal, f"{fn.py_func.__name__} compiled for literal arguments: {literal[0][:200]}"

@@ -290,7 +290,7 @@ def _load_run(l, i, W, n_rows, a, zeros, ns, tk, ek):
     W[at(R_NEXT_TICK, l)] = a.tick
     W[at(R_CODE, l)] = GO
     lat = int(W[at(R_SP + sensor.I_LATENCY, l)])
-    _tick(l, W, a, zeros, 0, 0.0, r_y, a.run_ids[i], tk, lat + 1)
+    _tick(l, W, a, zeros, np.int64(0), 0.0, r_y, a.run_ids[i], tk, lat + 1)
 
 
 @jit
@@ -399,7 +399,10 @@ def run_group(W, r0, r1, a, zeros, tk, ek, lk, rec, met, status):
     div2 = a.div_radius * a.div_radius
     r_y = state_row(B_Y, width)
     r_yold = state_row(B_YOLD, width)
-    nl = 0
+    # the lane count and the first tick's index are passed on as np.int64, not literals: numba would
+    # compile _load_run, _tick and what they call once more for the literal 0 (the stages keep their
+    # literal block and flag: folded by numba, they vectorise better than the int64 ones, measured)
+    nl = np.int64(0)
     nxt = r0
     while nl < LANES and nxt < r1:
         _load_run(nl, nxt, W, n_rows, a, zeros, ns, tk, ek)

@@ -61,9 +61,11 @@ class AnimationNumbers(Numbers):
     bytes: int
 
 
-def fly(scenario, out_dir: str | Path, *, integrator: str | None = None, figure: bool = True):
+def fly(scenario, out_dir: str | Path, *, integrator: str | None = None, figure: bool = True, painter=None):
     """Simulate ``scenario``, write ``OUT/result.nc`` and (``figure``) ``OUT/flight.png``.
 
+    ``painter``: a started :class:`loiter.figures.flight.FlightFigureProcess` for ``out_dir``
+    that draws the figure in its own process (a command starts it first thing; the same file).
     Returns ``(dataset, paths written)``.
     """
     from ..figures.flight import save_flight
@@ -71,9 +73,11 @@ def fly(scenario, out_dir: str | Path, *, integrator: str | None = None, figure:
     from ..simulate import simulate
 
     ds = simulate(scenario, integrator=integrator)
+    if painter is not None:
+        painter.draw(ds)
     paths = [write_netcdf(ds, Path(out_dir) / "result.nc")]
     if figure:
-        paths.append(save_flight(ds, out_dir))
+        paths.append(painter.wait() if painter is not None else save_flight(ds, out_dir))
     return ds, paths
 
 
