@@ -71,6 +71,29 @@ def relative_frame(z2, z3, w1, w2, wmax):
     return xr, yr, V, V * V * V / a
 
 
+@jit
+def acceleration_term(w1, w2, a1, a2, wmax, amax):
+    """The turn rate the target's acceleration adds (certainty equivalence on the relative kinematics):
+    with ``v_r = e(θ) - w`` and ``w' = a``, ``v_r' = θ' e(θ)^⊥ - a``, so the relative path's heading
+    turns at ``ψ' = (θ' (1 - w~1) - v_r × a) / V²``, and the drone holds the curvature ``κ`` along the
+    relative path (``ψ' = V κ``) when ``θ' = V³κ/(1 - w~1) + (v_r × a)/(1 - w~1)``. This returns the
+    second term, ``((1 - w~1) a~2 + w~2 a~1) / (1 - w~1)`` (body axes, ``v_r~ = (1 - w~1, -w~2)``),
+    with ``w`` limited to ``|w| ≤ wmax`` as in :func:`relative_frame` and ``a`` to ``|a| ≤ amax``;
+    0 where the relative frame is singular (``1 - w~1 ≤ 0``)."""
+    wn = math.sqrt(w1 * w1 + w2 * w2)
+    if wn > wmax:
+        w1 = w1 * (wmax / wn)
+        w2 = w2 * (wmax / wn)
+    an = math.sqrt(a1 * a1 + a2 * a2)
+    if an > amax:
+        a1 = a1 * (amax / an)
+        a2 = a2 * (amax / an)
+    den = 1.0 - w1
+    if den <= 0.0:
+        return 0.0
+    return (den * a2 + w2 * a1) / den
+
+
 #: the weave is flown only while the estimated range is beyond this (loiter radii): on the circle
 #: the loiter's own turning excites the estimator
 WEAVE_RANGE = 2.0
@@ -120,12 +143,14 @@ def relative_inputs(ek, ep, e, z2, z3):
 
 
 def relative_output(ek, ep, e, lp, k, f, z1, t):
-    """The turn command from the law's output ``k`` in the relative frame: ``f k`` plus the weave,
-    saturated at the turn limit ``lp[2]``; ``k`` itself for every other observer."""
+    """The turn command from the law's output ``k`` in the relative frame: ``f k``, plus the target
+    acceleration's term (:func:`acceleration_term`, the constant-acceleration observer) and the
+    weave, saturated at the turn limit ``lp[2]``; ``k`` itself for every other observer."""
     if is_relative(ek):
         umax = lp[2]
         info = mt.velocity_information(ek, e)
-        return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+        acc = acceleration_term(e[3], e[4], e[5], e[6], ep[mt.P_WMAX], ep[mt.P_AMAX]) if ek == mt.MT_CA_BODY else 0.0
+        return min(max(f * k + acc + weave(ep, info, z1, t, umax), -umax), umax)
     return k
 
 
@@ -196,9 +221,14 @@ def _relative_output(ek, ep, e, lp, k, f, z1, t):
     n_cv, n_ca = mt.n_total(7), mt.n_total(11)
     if width >= n_ca:
         def impl(ek, ep, e, lp, k, f, z1, t):
-            if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
+            if ek == mt.MT_CA_BODY:
                 umax = lp[2]
-                info = K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY else K.velocity_information_cv_body(e)
+                info = K.velocity_information_ca_body(e)
+                acc = acceleration_term(e[3], e[4], e[5], e[6], ep[mt.P_WMAX], ep[mt.P_AMAX])
+                return min(max(f * k + acc + weave(ep, info, z1, t, umax), -umax), umax)
+            if ek == mt.MT_CV_BODY:
+                umax = lp[2]
+                info = K.velocity_information_cv_body(e)
                 return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
             return k
     elif width >= n_cv:

@@ -73,7 +73,8 @@ MODEL_OF_KIND = {MT_CV_BODY: "cv_body", MT_CV_WORLD: "cv_world", MT_CA_BODY: "ca
 #: lifted states per target model
 N_LIFT = {"constant_velocity": 7, "constant_acceleration": 11}
 #: columns of the packed parameter row
-P_THETA, P_FLOOR_RATE, P_CONTINUOUS, P_GATE, P_WEAVE_A, P_WEAVE_W, P_WEAVE_BELOW, P_WMAX, P_TRUST = range(9)
+(P_THETA, P_FLOOR_RATE, P_CONTINUOUS, P_GATE, P_WEAVE_A, P_WEAVE_W, P_WEAVE_BELOW, P_WMAX, P_TRUST,
+ P_AMAX) = range(10)
 
 
 def n_total(n: int) -> int:
@@ -128,6 +129,10 @@ class MovingTargetObserver(Frozen):
         Its period (R/v).
     weave_below : float ≥ 0
         The weave is flown while the velocity information is below this.
+    a_max : float ≥ 0
+        The largest target acceleration (normalised by ``v²/R``) the guidance acts on
+        (``constant_acceleration`` only, :func:`loiter.guidance.relative.acceleration_term`; 0: the
+        estimated acceleration is not flown).
     velocity_trust : float ≥ 0
         The velocity information from which the guidance acts on the estimated target velocity in
         full; below it the estimate is scaled by ``info / velocity_trust`` (a poorly known velocity
@@ -148,6 +153,7 @@ class MovingTargetObserver(Frozen):
     weave_period: float = Field(2.0, gt=0.0, allow_inf_nan=False)
     weave_below: float = Field(1.0, ge=0.0, allow_inf_nan=False)
     velocity_trust: float = Field(0.0, ge=0.0, allow_inf_nan=False)
+    a_max: float = Field(0.1, ge=0.0, allow_inf_nan=False)
 
 
     @property
@@ -198,6 +204,7 @@ class MovingTargetObserver(Frozen):
         p[P_WEAVE_BELOW] = self.weave_below
         p[P_WMAX] = self.w_max
         p[P_TRUST] = self.velocity_trust
+        p[P_AMAX] = self.a_max
         return self.code, p
 
     def initial_state(self, zhat0: np.ndarray, theta0: np.ndarray | float = 0.0) -> np.ndarray:
