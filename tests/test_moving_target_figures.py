@@ -296,5 +296,37 @@ def test_the_velocity_estimate_one_revolution_after_capture_at_full_size(tmp_pat
     assert n["velocity_error_after_revolution_median_m_per_s"] == pytest.approx(0.025, abs=0.002)
     assert n["velocity_error_after_revolution_max_m_per_s"] == pytest.approx(0.172, abs=0.005)
     assert n["velocity_error_final_max_m_per_s"] == pytest.approx(0.017, abs=0.001)
+    # the worst run one revolution after its capture is still in the estimator's transient: its velocity
+    # information has not built up in the loiter yet; two revolutions after, every run is within 0.1 m/s
+    assert n["info_after_revolution_of_worst"] == pytest.approx(0.29, abs=0.01)
+    assert n["info_after_revolution_median"] == pytest.approx(3.40, abs=0.05)
+    assert n["velocity_error_after_two_revolutions_max_m_per_s"] == pytest.approx(0.021, abs=0.002)
     assert n["info_straight_median"] == pytest.approx(0.28, abs=0.01)
     assert n["info_turning_median"] == pytest.approx(5.1, abs=0.05)
+
+
+def _circling_flight(theta: float, a_max: float = 0.1):
+    """The suite's first far start against the circling target (500 m, 0.2 v), the **exact** range,
+    the 11-state observer with the suite's settings and forgetting rate ``theta``, the fast law with
+    the acceleration term (``a_max = 0``: without it). Returns, over the last 3 revolutions: the mean
+    |ρ - R| [m], the rms error of the estimated position ``(x~, y~)`` [m] and the mean error of the
+    estimated range ``sqrt(ẑ1) - ρ`` [m]."""
+    from loiter.analysis import compare as cmp
+    from loiter.analysis.compare_suite import _load
+
+    suite, _, _ = _load(default_suite_path())
+    entry = next(s for s in suite.scenarios if s.name == "far")
+    xt0, yt0, _ = cmp._starts(suite, entry, 1)
+    ob = SUITE_OBSERVER | {"target_model": "constant_acceleration", "theta": theta, "a_max": a_max}
+    sc = Scenario().replace(vehicle=SUITE_VEHICLE, observer=ob, guidance={"law": "fast", "radius": "200 m"},
+                            target={"kind": "circle", "radius": "500 m", "speed": "4.4704 m/s"},
+                            **{"initial.position": [[xt0[0] * 200.0, yt0[0] * 200.0]], "initial.heading": [0.0],
+                               "run.horizon": "1500 s", "run.dt": "0.025 s", "run.stride": 40})
+    ds = loiter.simulate(sc)
+    t = ds["time"].values
+    last = t > t[-1] - 3 * 2 * math.pi * 200.0 / sc.vehicle.speed
+    z, zh = ds["z"].values[0, last], ds["zhat"].values[0, last]
+    R = 200.0
+    pos = np.sqrt(np.mean((zh[:, 1] - z[:, 1]) ** 2 + (zh[:, 2] - z[:, 2]) ** 2)) * R
+    rng = np.mean(np.sqrt(np.maximum(zh[:, 0], 0.0)) - np.sqrt(z[:, 0])) * R
+    return float(np.mean(np.abs(ds["circle_dist"].values[0, last]))), float(pos), float(rng)

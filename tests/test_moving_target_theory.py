@@ -576,3 +576,39 @@ def test_a_common_quadratic_lyapunov_function_holds_only_in_a_band_of_turn_rates
     for u in (1.0 - 0.99 * delta, 1.0, 1.0 + 0.99 * delta):
         assert worst(u) < 0
     assert worst(0.0) > 1.0
+
+
+def _range_histories(model, n_histories=60, seed=0):
+    """``ρ²(t)`` on ``t ∈ [0, 20]`` in straight flight (``u = 0``, along x at unit speed) for random
+    starts: ``"velocity"`` — a target at a constant velocity; ``"turn"`` — a target turning at an
+    unknown constant rate ``ω ∈ [0.02, 0.5]`` (``w' = ω J w``), in closed form."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 20.0, 801)
+    rows = []
+    for _ in range(n_histories):
+        d0, w0 = rng.uniform(-5.0, 5.0, 2), rng.uniform(-0.3, 0.3, 2)
+        if model == "velocity":
+            ix, iy = w0[0] * t, w0[1] * t
+        else:
+            om = rng.uniform(0.02, 0.5)
+            c, s = np.cos(om * t), np.sin(om * t)
+            ix = (s * w0[0] - (1.0 - c) * w0[1]) / om  # ∫ R(ω s) w0 ds
+            iy = ((1.0 - c) * w0[0] + s * w0[1]) / om
+        rows.append((d0[0] + t - ix) ** 2 + (d0[1] - iy) ** 2)
+    return np.array(rows)
+
+
+def test_a_target_turning_at_an_unknown_rate_has_no_state_affine_lift():
+    """docs/theory.md §9.1: with a frozen input a lift ``z' = A z + b``, ``ρ² = z1`` of ``n`` states
+    makes every range history ``C e^{At} z0 + ...`` lie in one space of functions of ``t`` of
+    dimension at most ``n + 1``, whatever the start. The constant-velocity target's histories in
+    straight flight span 3 (``{1, t, t²}``, 9.2); a target turning at an unknown rate gives histories
+    that span 17 dimensions at 1000 times round-off — more than the 12 an 11-state lift allows, and
+    the count stops only at round-off (the functions ``sin(ωt)/ω`` of different ``ω`` are
+    independent): no finite state-affine lift carries it, and the constant-acceleration lift is its
+    truncation (``a = ωJw`` frozen)."""
+    sv_v = np.linalg.svd(_range_histories("velocity"), compute_uv=False)
+    sv_t = np.linalg.svd(_range_histories("turn"), compute_uv=False)
+    tol = 1e-13  # 1000 times the round-off of the largest singular value
+    assert int((sv_v > tol * sv_v[0]).sum()) == 3
+    assert int((sv_t > tol * sv_t[0]).sum()) > 14

@@ -51,6 +51,9 @@ class MovingTargetNumbers(Numbers):
     velocity_error_after_revolution_max_m_per_s: float
     velocity_error_after_revolution_median_m_per_s: float
     velocity_error_final_max_m_per_s: float
+    velocity_error_after_two_revolutions_max_m_per_s: float
+    info_after_revolution_median: float
+    info_after_revolution_of_worst: float
     info_straight_median: float
     info_turning_median: float
     speeds: list[float]
@@ -163,17 +166,22 @@ def _umax_ratio(sc) -> float:
 
 def velocity_numbers(fl) -> dict:
     """From the flights: how many converged, their median settle time, the velocity error one
-    revolution after the settle time (max and median over the converged runs) and at the end, and the
-    velocity information on straight flight (|turn rate| below 5 % of the loiter rate) and in turns
-    (above half of it), median over the recorded samples of every run."""
+    revolution after the settle time (max and median over the converged runs), two revolutions after
+    it (max) and at the end, the velocity information one revolution after the settle time (median
+    over the converged runs, and in the run of the largest error there), and the velocity information
+    on straight flight (|turn rate| below 5 % of the loiter rate) and in turns (above half of it),
+    median over the recorded samples of every run."""
     t = fl["time"].values
     rev = float(fl.attrs["revolution_s"])
     err = np.hypot(fl["target_vx_est"].values - fl["target_vx"].values,
                    fl["target_vy_est"].values - fl["target_vy"].values)
     settle = fl["settle_time"].values
     ok = np.isfinite(settle)
-    after = [float(err[i, np.searchsorted(t, settle[i] + rev)]) for i in np.flatnonzero(ok)
-             if settle[i] + rev <= t[-1]]
+    runs = [i for i in np.flatnonzero(ok) if settle[i] + 2.0 * rev <= t[-1]]
+    at = lambda i, k: int(np.searchsorted(t, settle[i] + k * rev))  # noqa: E731
+    after = [float(err[i, at(i, 1)]) for i in runs]
+    after2 = [float(err[i, at(i, 2)]) for i in runs]
+    info_after = [float(fl["velocity_information"].values[i, at(i, 1)]) for i in runs]
     w = np.abs(fl["w"].values)
     info = fl["velocity_information"].values
     straight, turning = info[w < 0.05], info[w > 0.5]
@@ -184,6 +192,9 @@ def velocity_numbers(fl) -> dict:
             "velocity_error_after_revolution_max_m_per_s": max(after) if after else math.nan,
             "velocity_error_after_revolution_median_m_per_s": med(np.asarray(after)),
             "velocity_error_final_max_m_per_s": float(np.nanmax(err[:, -1])),
+            "velocity_error_after_two_revolutions_max_m_per_s": max(after2) if after2 else math.nan,
+            "info_after_revolution_median": med(np.asarray(info_after)),
+            "info_after_revolution_of_worst": info_after[int(np.argmax(after))] if after else math.nan,
             "info_straight_median": med(straight), "info_turning_median": med(turning)}
 
 
@@ -222,7 +233,7 @@ _SECTION = """
 {{ page.step_table("moving_target", "moving_target_error", None, 3) }}
 {% endif %}
 {{ page.img(page.output("moving_target", "_velocity.png"), "estimated target velocity against the truth") }}
-<p>The suite's cell target-0.3-sensor / fast / moving_target flown again from its {{ n.runs }} starts with a recording: {{ n.converged }} of {{ n.runs }} runs converge (median settle time {{ n.settle_time_median_s | fmt }} s); one revolution ({{ n.revolution_s | fmt }} s) after the settle time the estimated target velocity is within {{ n.velocity_error_after_revolution_max_m_per_s | fmt(2) }} m/s of the truth in the worst run (median {{ n.velocity_error_after_revolution_median_m_per_s | fmt(2) }} m/s), at the end within {{ n.velocity_error_final_max_m_per_s | fmt(3) }} m/s. The velocity information is {{ n.info_straight_median | fmt(2) }} (median) on straight flight and {{ n.info_turning_median | fmt(2) }} in turns: straight flight leaves the target's velocity unobservable.</p>
+<p>The suite's cell target-0.3-sensor / fast / moving_target flown again from its {{ n.runs }} starts with a recording: {{ n.converged }} of {{ n.runs }} runs converge (median settle time {{ n.settle_time_median_s | fmt }} s); one revolution ({{ n.revolution_s | fmt }} s) after the settle time the estimated target velocity is within {{ n.velocity_error_after_revolution_max_m_per_s | fmt(2) }} m/s of the truth in the worst run (median {{ n.velocity_error_after_revolution_median_m_per_s | fmt(2) }} m/s; the velocity information there is {{ n.info_after_revolution_of_worst | fmt(2) }} against a median of {{ n.info_after_revolution_median | fmt(2) }}), two revolutions after it within {{ n.velocity_error_after_two_revolutions_max_m_per_s | fmt(3) }} m/s in every run, at the end within {{ n.velocity_error_final_max_m_per_s | fmt(3) }} m/s. The velocity information is {{ n.info_straight_median | fmt(2) }} (median) on straight flight and {{ n.info_turning_median | fmt(2) }} in turns: straight flight leaves the target's velocity unobservable.</p>
 {{ page.command("moving_target") }}
 {% endif %}
 </section>
