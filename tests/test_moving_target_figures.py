@@ -330,3 +330,49 @@ def _circling_flight(theta: float, a_max: float = 0.1):
     pos = np.sqrt(np.mean((zh[:, 1] - z[:, 1]) ** 2 + (zh[:, 2] - z[:, 2]) ** 2)) * R
     rng = np.mean(np.sqrt(np.maximum(zh[:, 0], 0.0)) - np.sqrt(z[:, 0])) * R
     return float(np.mean(np.abs(ds["circle_dist"].values[0, last]))), float(pos), float(rng)
+
+
+def _documented_t50(scenario: str) -> dict:
+    """``{(law, observer): t50 of the 5 % band [s] (inf: not reached)}`` of a scenario's section of
+    docs/compare.md's measured table (asserted whole by tests/test_compare.py, slow)."""
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "compare.md").read_text()
+    i = doc.index(f"\n### {scenario}\n")
+    j = doc.find("\n### ", i + 5)
+    out = {}
+    for line in doc[i:j if j > 0 else None].splitlines():
+        if line.startswith("| ") and not line.startswith("| law"):
+            c = [x.strip() for x in line.strip("|").split("|")]
+            out[(c[0], c[1])] = math.inf if c[3] == "—" else float(c[3])
+    return out
+
+
+def test_time_to_the_band_against_the_best_range_only_baseline():
+    """docs/moving-target.md, "The time to the band": the median time to the 5 % band of
+    fast / moving_target against the best range-only baseline of the same cell (the smallest median
+    among the laws behind the range-only observers, the moving-target observer left out). With the
+    suite's range sensor no range-only baseline holds the 5 % band (its median is "never") in any of
+    the target-speed and wind cases; with the exact range the observer is no slower than the best
+    baseline (sliding mode on the super-twisting differentiator)."""
+    for scenario in ("target-0.1-sensor", "target-0.2-sensor", "target-0.3-sensor", "wind-0.2-sensor"):
+        t = _documented_t50(scenario)
+        base = [v for (law, ob), v in t.items() if ob not in ("truth (full state)", "moving_target")]
+        assert len(base) == 29 and min(base) == math.inf, scenario
+        assert t[("fast", "moving_target")] < 170.0, scenario
+    expected = {"target-0.1": (155.0, 156.0), "target-0.2": (155.0, 156.0), "target-0.3": (157.0, 157.0),
+                "wind-0.2": (155.0, 156.0)}
+    for scenario, (mine, best) in expected.items():
+        t = _documented_t50(scenario)
+        base = {k: v for k, v in t.items() if k[1] not in ("truth (full state)", "moving_target")}
+        assert min(base, key=base.get) == ("sliding_mode", "differentiator"), scenario
+        assert min(base.values()) == best and t[("fast", "moving_target")] == mine <= best, scenario
+    # time_optimal behind the observer: faster with the exact range, slower with the sensor
+    assert [_documented_t50(s)[("time_optimal", "moving_target")] for s in
+            ("target-0.1", "target-0.2", "target-0.3", "target-0.1-sensor", "target-0.2-sensor", "target-0.3-sensor",
+             "wind-0.2-sensor")] == [147.0, 149.0, 151.0, 196.0, 180.0, 196.0, 180.0]
+    # a fixed target: the observer's transient against the fixed-target observers' best
+    for scenario, (mine, best) in {"far": (154.0, 78.0), "range-sensor": (163.0, 81.0)}.items():
+        t = _documented_t50(scenario)
+        base = {k: v for k, v in t.items() if k[1] not in ("truth (full state)", "moving_target")}
+        assert t[("fast", "moving_target")] == mine and min(base.values()) == best == t[("fast", "ekf")], scenario
