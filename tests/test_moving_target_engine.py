@@ -96,3 +96,26 @@ def test_shipped_scenario_holds_the_documented_steady_error():
     ds = loiter.simulate(load_scenario(resolve_scenario("moving-target-estimated")))
     assert ds["dt_used"].values[0] == pytest.approx(0.025)  # seconds: no re-run at a smaller step
     assert ds["steady_mean_abs_radius_error"].values[0] == pytest.approx(0.246, abs=0.01)  # metres
+
+
+@pytest.mark.slow
+def test_the_kernel_speed_benchmark_keeps_its_json_contract():
+    """benchmarks/moving_target.py (docs/moving-target.md, "The fixed-kinds kernel's speed"): on a
+    tiny problem, the three loops' speeds, the fractions of the paper loop's and the runs re-flown at
+    a smaller step (none: the starts are chosen so). Speed itself is not a test's business."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "moving_target.py"
+    out = json.loads(subprocess.run([sys.executable, str(script), "--json", "--n", "4", "--steps", "20",
+                                     "--repeats", "1"], capture_output=True, text=True, check=True,
+                                    timeout=1800).stdout)
+    assert set(out["steps_per_s"]) == {"paper", "moving_target_cv", "moving_target_ca"}
+    assert all(v > 0 for v in out["steps_per_s"].values())
+    for k, f in out["fraction_of_paper_loop"].items():
+        assert f == pytest.approx(out["steps_per_s"][k] / out["steps_per_s"]["paper"])
+    assert out["observer_states"] == {"paper": 3, "moving_target_cv": 36, "moving_target_ca": 78}
+    assert set(out["runs_rerun_at_a_smaller_step"].values()) == {0} and 1 <= out["n"] <= 4
+    assert out["info"]["cpu_model"] and len(out["info"]["load_average"]) == 3

@@ -231,27 +231,50 @@ speed = "4.4704 m/s"
 def test_circling_target_with_the_acceleration_model_is_not_held_within_5_m(tmp_path):
     """docs/moving-target.md, "The circling target": the target on a circle of 500 m at 0.2 v, 32
     starts, the range sensor. The 7-state (constant-velocity) and the 11-state (constant-acceleration)
-    observers with the suite's settings: neither holds the 5 % band; the acceleration model halves the
-    steady error but leaves about 19 m (the figure asked for, 5 m, is not met)."""
+    observers with the suite's settings, the latter with and without the acceleration term in the
+    command (``a_max = 0``): none holds the 5 % band; the acceleration model halves the steady error,
+    the acceleration term takes off a little more and leaves about 16.5 m (the figure asked for, 5 m,
+    is not met)."""
     path = _suite(tmp_path, _CIRCLE)
     text = path.read_text()
-    ca = SUITE_OBSERVER | {"target_model": "constant_acceleration"}
-    ca_line = "{ " + ", ".join(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v}" for k, v in ca.items()) + " }"
-    text = text.replace("[laws]", f"moving_target_ca = {ca_line}\n[laws]")
+
+    def line(over):
+        d = SUITE_OBSERVER | over
+        return "{ " + ", ".join(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v}" for k, v in d.items()) + " }"
+
+    text = text.replace("[laws]", f"moving_target_ca = {line({'target_model': 'constant_acceleration'})}\n"
+                        f"moving_target_ca_noterm = {line({'target_model': 'constant_acceleration', 'a_max': 0.0})}\n"
+                        "[laws]")
     text = text.replace('fast = { observers = ["kalman_like", "moving_target"] }',
-                        'fast = { observers = ["moving_target", "moving_target_ca"] }')
+                        'fast = { observers = ["moving_target", "moving_target_ca", "moving_target_ca_noterm"] }')
     text = text.replace('sliding_mode = { observers = ["differentiator"] }\n', "")
     path.write_text(text)
     ds = run_compare(path)
     obs = list(ds["observer"].values)
-    cv, ca_i = obs.index("moving_target"), obs.index("moving_target_ca")
+    cv, ca_i, nt = obs.index("moving_target"), obs.index("moving_target_ca"), obs.index("moving_target_ca_noterm")
     err = ds["summary_steady_mean_error"].values
-    assert ds["summary_failed"].values[ca_i] == 1.0
-    assert ds["summary_capture_failed"].values[ca_i] == 0.0
-    assert err[ca_i] == pytest.approx(18.7, abs=1.0)
+    for i in (ca_i, nt):
+        assert ds["summary_failed"].values[i] == 1.0
+        assert ds["summary_capture_failed"].values[i] == 0.0
+    assert err[ca_i] == pytest.approx(16.55, abs=0.05)
+    assert err[nt] == pytest.approx(18.7, abs=1.0)
     assert err[cv] == pytest.approx(39.1, abs=2.0)
     assert ds["summary_failed"].values[cv] == 1.0 and ds["summary_capture_failed"].values[cv] == 1.0
     assert ds["summary_diverged"].values[cv] == pytest.approx(1 / 32)
+
+
+@pytest.mark.slow
+def test_the_circling_target_is_limited_by_the_estimate_not_by_the_guidance():
+    """docs/moving-target.md, "The circling target": one start (the suite's first far start), the
+    **exact** range. The range is estimated to a fraction of a metre, the position ``(x~, y~)`` is
+    not, and the drone flies the estimate: the steady error is the position estimate's error. The
+    acceleration term changes little; a longer memory (smaller θ) makes both errors larger — the
+    unmodelled turning of the target's acceleration, not the noise, sets them."""
+    expected = {(0.5, 0.1): (17.16, 16.75, -0.13), (0.5, 0.0): (18.24, 16.87, -0.22),
+                (0.3, 0.1): (29.13, 32.60, -3.21), (0.2, 0.1): (63.57, 64.83, -5.86)}
+    for args, (err, pos, rng) in expected.items():
+        got = _circling_flight(*args)
+        assert got == pytest.approx((err, pos, rng), abs=0.05), args
 
 
 @pytest.mark.slow
@@ -305,9 +328,10 @@ def test_the_velocity_estimate_one_revolution_after_capture_at_full_size(tmp_pat
     assert n["info_turning_median"] == pytest.approx(5.1, abs=0.05)
 
 
-def _circling_flight(theta: float, a_max: float = 0.1):
+def _circling_flight(theta: float, a_max: float = 0.1, floor: float = 1e-3):
     """The suite's first far start against the circling target (500 m, 0.2 v), the **exact** range,
-    the 11-state observer with the suite's settings and forgetting rate ``theta``, the fast law with
+    the 11-state observer with the suite's settings, forgetting rate ``theta`` and information floor
+    ``floor``, the fast law with
     the acceleration term (``a_max = 0``: without it). Returns, over the last 3 revolutions: the mean
     |ρ - R| [m], the rms error of the estimated position ``(x~, y~)`` [m] and the mean error of the
     estimated range ``sqrt(ẑ1) - ρ`` [m]."""
@@ -317,7 +341,7 @@ def _circling_flight(theta: float, a_max: float = 0.1):
     suite, _, _ = _load(default_suite_path())
     entry = next(s for s in suite.scenarios if s.name == "far")
     xt0, yt0, _ = cmp._starts(suite, entry, 1)
-    ob = SUITE_OBSERVER | {"target_model": "constant_acceleration", "theta": theta, "a_max": a_max}
+    ob = SUITE_OBSERVER | {"target_model": "constant_acceleration", "theta": theta, "a_max": a_max, "floor": floor}
     sc = Scenario().replace(vehicle=SUITE_VEHICLE, observer=ob, guidance={"law": "fast", "radius": "200 m"},
                             target={"kind": "circle", "radius": "500 m", "speed": "4.4704 m/s"},
                             **{"initial.position": [[xt0[0] * 200.0, yt0[0] * 200.0]], "initial.heading": [0.0],

@@ -611,4 +611,4 @@ def test_a_target_turning_at_an_unknown_rate_has_no_state_affine_lift():
     sv_t = np.linalg.svd(_range_histories("turn"), compute_uv=False)
     tol = 1e-13  # 1000 times the round-off of the largest singular value
     assert int((sv_v > tol * sv_v[0]).sum()) == 3
-    assert int((sv_t > tol * sv_t[0]).sum()) > 14
+    assert int((sv_t > tol * sv_t[0]).sum()) == 17
