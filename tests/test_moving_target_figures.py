@@ -269,12 +269,16 @@ def test_the_circling_target_is_limited_by_the_estimate_not_by_the_guidance():
     **exact** range. The range is estimated to a fraction of a metre, the position ``(x~, y~)`` is
     not, and the drone flies the estimate: the steady error is the position estimate's error. The
     acceleration term changes little; a longer memory (smaller θ) makes both errors larger — the
-    unmodelled turning of the target's acceleration, not the noise, sets them."""
+    unmodelled turning of the target's acceleration, not the noise, sets them. A shorter memory
+    diverges with the suite's floor (θ = 0.8) and needs a lower one; the best of those tried
+    (θ = 1, floor 1e-4) still leaves 10.6 m, and θ = 1.5 (floor 1e-5) is worse again."""
     expected = {(0.5, 0.1): (17.16, 16.75, -0.13), (0.5, 0.0): (18.24, 16.87, -0.22),
-                (0.3, 0.1): (29.13, 32.60, -3.21), (0.2, 0.1): (63.57, 64.83, -5.86)}
+                (0.3, 0.1): (29.13, 32.60, -3.21), (0.2, 0.1): (63.57, 64.83, -5.86),
+                (1.0, 0.1, 1e-4): (10.59, 8.26, 0.03), (1.5, 0.1, 1e-5): (53.05, 53.85, 0.01)}
     for args, (err, pos, rng) in expected.items():
         got = _circling_flight(*args)
         assert got == pytest.approx((err, pos, rng), abs=0.05), args
+    assert _circling_flight(0.8, 0.1)[0] > 1000.0  # the suite's floor 1e-3: the estimate runs away
 
 
 @pytest.mark.slow
