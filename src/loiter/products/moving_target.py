@@ -177,10 +177,10 @@ def velocity_numbers(fl) -> dict:
                    fl["target_vy_est"].values - fl["target_vy"].values)
     settle = fl["settle_time"].values
     ok = np.isfinite(settle)
-    runs = [i for i in np.flatnonzero(ok) if settle[i] + 2.0 * rev <= t[-1]]
     at = lambda i, k: int(np.searchsorted(t, settle[i] + k * rev))  # noqa: E731
+    runs = [i for i in np.flatnonzero(ok) if settle[i] + rev <= t[-1]]
     after = [float(err[i, at(i, 1)]) for i in runs]
-    after2 = [float(err[i, at(i, 2)]) for i in runs]
+    after2 = [float(err[i, at(i, 2)]) for i in runs if settle[i] + 2.0 * rev <= t[-1]]
     info_after = [float(fl["velocity_information"].values[i, at(i, 1)]) for i in runs]
     w = np.abs(fl["w"].values)
     info = fl["velocity_information"].values
