@@ -231,27 +231,54 @@ speed = "4.4704 m/s"
 def test_circling_target_with_the_acceleration_model_is_not_held_within_5_m(tmp_path):
     """docs/moving-target.md, "The circling target": the target on a circle of 500 m at 0.2 v, 32
     starts, the range sensor. The 7-state (constant-velocity) and the 11-state (constant-acceleration)
-    observers with the suite's settings: neither holds the 5 % band; the acceleration model halves the
-    steady error but leaves about 19 m (the figure asked for, 5 m, is not met)."""
+    observers with the suite's settings, the latter with and without the acceleration term in the
+    command (``a_max = 0``): none holds the 5 % band; the acceleration model halves the steady error,
+    the acceleration term takes off a little more and leaves about 16.5 m (the figure asked for, 5 m,
+    is not met)."""
     path = _suite(tmp_path, _CIRCLE)
     text = path.read_text()
-    ca = SUITE_OBSERVER | {"target_model": "constant_acceleration"}
-    ca_line = "{ " + ", ".join(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v}" for k, v in ca.items()) + " }"
-    text = text.replace("[laws]", f"moving_target_ca = {ca_line}\n[laws]")
+
+    def line(over):
+        d = SUITE_OBSERVER | over
+        return "{ " + ", ".join(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v}" for k, v in d.items()) + " }"
+
+    text = text.replace("[laws]", f"moving_target_ca = {line({'target_model': 'constant_acceleration'})}\n"
+                        f"moving_target_ca_noterm = {line({'target_model': 'constant_acceleration', 'a_max': 0.0})}\n"
+                        "[laws]")
     text = text.replace('fast = { observers = ["kalman_like", "moving_target"] }',
-                        'fast = { observers = ["moving_target", "moving_target_ca"] }')
+                        'fast = { observers = ["moving_target", "moving_target_ca", "moving_target_ca_noterm"] }')
     text = text.replace('sliding_mode = { observers = ["differentiator"] }\n', "")
     path.write_text(text)
     ds = run_compare(path)
     obs = list(ds["observer"].values)
-    cv, ca_i = obs.index("moving_target"), obs.index("moving_target_ca")
+    cv, ca_i, nt = obs.index("moving_target"), obs.index("moving_target_ca"), obs.index("moving_target_ca_noterm")
     err = ds["summary_steady_mean_error"].values
-    assert ds["summary_failed"].values[ca_i] == 1.0
-    assert ds["summary_capture_failed"].values[ca_i] == 0.0
-    assert err[ca_i] == pytest.approx(18.7, abs=1.0)
+    for i in (ca_i, nt):
+        assert ds["summary_failed"].values[i] == 1.0
+        assert ds["summary_capture_failed"].values[i] == 0.0
+    assert err[ca_i] == pytest.approx(16.55, abs=0.05)
+    assert err[nt] == pytest.approx(18.7, abs=1.0)
     assert err[cv] == pytest.approx(39.1, abs=2.0)
     assert ds["summary_failed"].values[cv] == 1.0 and ds["summary_capture_failed"].values[cv] == 1.0
     assert ds["summary_diverged"].values[cv] == pytest.approx(1 / 32)
+
+
+@pytest.mark.slow
+def test_the_circling_target_is_limited_by_the_estimate_not_by_the_guidance():
+    """docs/moving-target.md, "The circling target": one start (the suite's first far start), the
+    **exact** range. The range is estimated to a fraction of a metre, the position ``(x~, y~)`` is
+    not, and the drone flies the estimate: the steady error is the position estimate's error. The
+    acceleration term changes little; a longer memory (smaller θ) makes both errors larger — the
+    unmodelled turning of the target's acceleration, not the noise, sets them. A shorter memory
+    diverges with the suite's floor (θ = 0.8) and needs a lower one; the best of those tried
+    (θ = 1, floor 1e-4) still leaves 10.6 m, and θ = 1.5 (floor 1e-5) is worse again."""
+    expected = {(0.5, 0.1): (17.16, 16.75, -0.13), (0.5, 0.0): (18.24, 16.87, -0.22),
+                (0.3, 0.1): (29.13, 32.60, -3.21), (0.2, 0.1): (63.57, 64.83, -5.86),
+                (1.0, 0.1, 1e-4): (10.59, 8.26, 0.03), (1.5, 0.1, 1e-5): (53.05, 53.85, 0.01)}
+    for args, (err, pos, rng) in expected.items():
+        got = _circling_flight(*args)
+        assert got == pytest.approx((err, pos, rng), abs=0.05), args
+    assert _circling_flight(0.8, 0.1)[0] > 1000.0  # the suite's floor 1e-3: the estimate runs away
 
 
 @pytest.mark.slow
@@ -296,5 +323,84 @@ def test_the_velocity_estimate_one_revolution_after_capture_at_full_size(tmp_pat
     assert n["velocity_error_after_revolution_median_m_per_s"] == pytest.approx(0.025, abs=0.002)
     assert n["velocity_error_after_revolution_max_m_per_s"] == pytest.approx(0.172, abs=0.005)
     assert n["velocity_error_final_max_m_per_s"] == pytest.approx(0.017, abs=0.001)
+    # the worst run one revolution after its capture is still in the estimator's transient: its velocity
+    # information has not built up in the loiter yet; two revolutions after, every run is within 0.1 m/s
+    assert n["info_after_revolution_of_worst"] == pytest.approx(0.29, abs=0.01)
+    assert n["info_after_revolution_median"] == pytest.approx(3.40, abs=0.05)
+    assert n["velocity_error_after_two_revolutions_max_m_per_s"] == pytest.approx(0.021, abs=0.002)
     assert n["info_straight_median"] == pytest.approx(0.28, abs=0.01)
     assert n["info_turning_median"] == pytest.approx(5.1, abs=0.05)
+
+
+def _circling_flight(theta: float, a_max: float = 0.1, floor: float = 1e-3):
+    """The suite's first far start against the circling target (500 m, 0.2 v), the **exact** range,
+    the 11-state observer with the suite's settings, forgetting rate ``theta`` and information floor
+    ``floor``, the fast law with
+    the acceleration term (``a_max = 0``: without it). Returns, over the last 3 revolutions: the mean
+    |ρ - R| [m], the rms error of the estimated position ``(x~, y~)`` [m] and the mean error of the
+    estimated range ``sqrt(ẑ1) - ρ`` [m]."""
+    from loiter.analysis import compare as cmp
+    from loiter.analysis.compare_suite import _load
+
+    suite, _, _ = _load(default_suite_path())
+    entry = next(s for s in suite.scenarios if s.name == "far")
+    xt0, yt0, _ = cmp._starts(suite, entry, 1)
+    ob = SUITE_OBSERVER | {"target_model": "constant_acceleration", "theta": theta, "a_max": a_max, "floor": floor}
+    sc = Scenario().replace(vehicle=SUITE_VEHICLE, observer=ob, guidance={"law": "fast", "radius": "200 m"},
+                            target={"kind": "circle", "radius": "500 m", "speed": "4.4704 m/s"},
+                            **{"initial.position": [[xt0[0] * 200.0, yt0[0] * 200.0]], "initial.heading": [0.0],
+                               "run.horizon": "1500 s", "run.dt": "0.025 s", "run.stride": 40})
+    ds = loiter.simulate(sc)
+    t = ds["time"].values
+    last = t > t[-1] - 3 * 2 * math.pi * 200.0 / sc.vehicle.speed
+    z, zh = ds["z"].values[0, last], ds["zhat"].values[0, last]
+    R = 200.0
+    pos = np.sqrt(np.mean((zh[:, 1] - z[:, 1]) ** 2 + (zh[:, 2] - z[:, 2]) ** 2)) * R
+    rng = np.mean(np.sqrt(np.maximum(zh[:, 0], 0.0)) - np.sqrt(z[:, 0])) * R
+    return float(np.mean(np.abs(ds["circle_dist"].values[0, last]))), float(pos), float(rng)
+
+
+def _documented_t50(scenario: str) -> dict:
+    """``{(law, observer): t50 of the 5 % band [s] (inf: not reached)}`` of a scenario's section of
+    docs/compare.md's measured table (asserted whole by tests/test_compare.py, slow)."""
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "compare.md").read_text()
+    i = doc.index(f"\n### {scenario}\n")
+    j = doc.find("\n### ", i + 5)
+    out = {}
+    for line in doc[i:j if j > 0 else None].splitlines():
+        if line.startswith("| ") and not line.startswith("| law"):
+            c = [x.strip() for x in line.strip("|").split("|")]
+            out[(c[0], c[1])] = math.inf if c[3] == "—" else float(c[3])
+    return out
+
+
+def test_time_to_the_band_against_the_best_range_only_baseline():
+    """docs/moving-target.md, "The time to the band": the median time to the 5 % band of
+    fast / moving_target against the best range-only baseline of the same cell (the smallest median
+    among the laws behind the range-only observers, the moving-target observer left out). With the
+    suite's range sensor no range-only baseline holds the 5 % band (its median is "never") in any of
+    the target-speed and wind cases; with the exact range the observer is no slower than the best
+    baseline (sliding mode on the super-twisting differentiator)."""
+    for scenario in ("target-0.1-sensor", "target-0.2-sensor", "target-0.3-sensor", "wind-0.2-sensor"):
+        t = _documented_t50(scenario)
+        base = [v for (law, ob), v in t.items() if ob not in ("truth (full state)", "moving_target")]
+        assert len(base) == 29 and min(base) == math.inf, scenario
+        assert t[("fast", "moving_target")] < 170.0, scenario
+    expected = {"target-0.1": (155.0, 156.0), "target-0.2": (155.0, 156.0), "target-0.3": (157.0, 157.0),
+                "wind-0.2": (155.0, 156.0)}
+    for scenario, (mine, best) in expected.items():
+        t = _documented_t50(scenario)
+        base = {k: v for k, v in t.items() if k[1] not in ("truth (full state)", "moving_target")}
+        assert min(base, key=base.get) == ("sliding_mode", "differentiator"), scenario
+        assert min(base.values()) == best and t[("fast", "moving_target")] == mine <= best, scenario
+    # time_optimal behind the observer: faster with the exact range, slower with the sensor
+    assert [_documented_t50(s)[("time_optimal", "moving_target")] for s in
+            ("target-0.1", "target-0.2", "target-0.3", "target-0.1-sensor", "target-0.2-sensor", "target-0.3-sensor",
+             "wind-0.2-sensor")] == [147.0, 149.0, 151.0, 196.0, 180.0, 196.0, 180.0]
+    # a fixed target: the observer's transient against the fixed-target observers' best
+    for scenario, (mine, best) in {"far": (154.0, 78.0), "range-sensor": (163.0, 81.0)}.items():
+        t = _documented_t50(scenario)
+        base = {k: v for k, v in t.items() if k[1] not in ("truth (full state)", "moving_target")}
+        assert t[("fast", "moving_target")] == mine and min(base.values()) == best == t[("fast", "ekf")], scenario
