@@ -51,21 +51,41 @@ def test_replayed_ranges_give_the_engines_commands_to_round_off(case):
     and law reproduce the engine's estimate and command at those instants: between samples both
     integrate the same right-hand side with the same RK4 step on the same held sample (the observer
     and a range-only law do not see the position). Only the metres <-> loiter radii conversion of
-    the range differs (a few ulps), which the contracting observer does not amplify."""
+    the range differs (a few ulps), which the contracting observer does not amplify. The law behind
+    the 12-state lift also reads the estimated acceleration, the most sensitive part of the estimate:
+    there "round-off" is measured, as the command's change when every range is moved by one ulp
+    (relative 2.2e-16; measured 2.8e-9 on tangent-moving_target-ca, against its engine difference of
+    1.6e-9; the estimate likewise), and the bound is twice that where it exceeds 1e-9."""
     sc = _scenario(case)
     ds = simulate(sc)
-    c = Controller(sc)
-    rate, L = c.norm.rate, c.norm.length
     times = ds.time.values
-    worst_u = worst_z = 0.0
-    for j in range(len(times)):
-        cmd = c.update(float(times[j]), _true_range(ds, j))
-        worst_u = max(worst_u, abs(cmd.turn_rate_law / rate - ds.u.values[0, j]))
-        zhat = ds.zhat.values[0, j]
+
+    def replay(scale_range):
+        c = Controller(sc)
+        rate, L = c.norm.rate, c.norm.length
         scale = np.array([L * L, L, L])
-        worst_z = max(worst_z, float(np.max(np.abs(np.array(cmd.estimate) / scale - zhat) / (1 + np.abs(zhat)))))
-    assert worst_u < 1e-9, worst_u
-    assert worst_z < 1e-9, worst_z
+        u, z = [], []
+        for j in range(len(times)):
+            cmd = c.update(float(times[j]), _true_range(ds, j) * scale_range)
+            u.append(cmd.turn_rate_law / rate)
+            z.append(np.array(cmd.estimate) / scale)
+        return np.array(u), np.array(z)
+
+    def rel(z, zref):
+        return float(np.max(np.abs(z - zref) / (1 + np.abs(zref))))
+
+    u, z = replay(1.0)
+    zhat = ds.zhat.values[0]
+    worst_u, worst_z = float(np.max(np.abs(u - ds.u.values[0]))), rel(z, zhat)
+    bound_u = bound_z = 1e-9
+    if sc.observer.kind == "moving_target" and sc.observer.target_model == "constant_acceleration":
+        moved = [replay(1.0 + s * 2.2e-16) for s in (1.0, -1.0)]
+        ulp_u = max(float(np.max(np.abs(m[0] - u))) for m in moved)
+        ulp_z = max(rel(m[1], z) for m in moved)
+        assert ulp_u < 1e-8 and ulp_z < 1e-8, (ulp_u, ulp_z)  # round-off, not a sensitivity hiding a difference
+        bound_u, bound_z = max(bound_u, 2.0 * ulp_u), max(bound_z, 2.0 * ulp_z)
+    assert worst_u < bound_u, (worst_u, bound_u)
+    assert worst_z < bound_z, (worst_z, bound_z)
 
 
 def _fly_dubins(sc, update_dt, n_steps_per_update):
