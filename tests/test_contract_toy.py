@@ -297,6 +297,36 @@ def reference(y0, t_eval, alpha=3.0, decay=0.5, gain=1.5, umax=2.0, target=lambd
     return sol.y
 
 
+#: the two starts of SCENARIO_TOML: position [m] and heading [deg]
+STARTS = (((3.0, -1.0), 20.0), ((-4.0, 5.0), -110.0))
+
+
+def _initial(pos, head, R):
+    """The reference's initial state of a start: the pose in radii and the truth estimate
+    (rho^2, x~, y~) of eq. (3), the bias starting at 0.4."""
+    x0, y0, th0 = pos[0] / R, pos[1] / R, np.radians(head)
+    c, s = np.cos(th0), np.sin(th0)
+    return [x0, y0, th0, x0 * x0 + y0 * y0, c * x0 + s * y0, -s * x0 + c * y0, 0.4]
+
+
+def _against_reference(d, prefix="", **ref_kw):
+    """Each start's flight recorded under ``prefix`` (at dt and at dt/2) against :func:`reference`
+    with ``ref_kw``: the largest error per run, keyed "" and "_half", and the references."""
+    R, T = d["R"], d["T"]
+    tn = d["t"] / T
+    errors, refs = {"": [], "_half": []}, []
+    for run, (pos, head) in enumerate(STARTS):
+        ref = reference(_initial(pos, head, R), tn, **ref_kw)
+        refs.append(ref)
+        for tag in errors:
+            rec = prefix + "{}" + tag
+            got = [d[rec.format("x")][run] / R, d[rec.format("y")][run] / R, d[rec.format("theta")][run],
+                   *(d[rec.format("zhat")][run, :, i] for i in range(3))]
+            want = [ref[0], ref[1], ref[2], ref[3], ref[4] + ref[6], ref[5]]  # ẑ2: the biased output
+            errors[tag].append(max(float(np.max(np.abs(g - w))) for g, w in zip(got, want)))
+    return errors, refs
+
+
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory):
     out = tmp_path_factory.mktemp("toy") / "toy.npz"
@@ -316,19 +346,8 @@ def test_the_toy_pair_flies_the_equations_an_independent_integration_gives(flown
     R, T = d["R"], d["T"]
     assert R == 2.0 and T == 2.0
     assert np.all(d["status"] == 0)  # both runs converge onto the loiter
-    tn = d["t"] / T
-    errors = {"": [], "_half": []}
-    for run, (pos, head) in enumerate((((3.0, -1.0), 20.0), ((-4.0, 5.0), -110.0))):
-        x0, y0, th0 = pos[0] / R, pos[1] / R, np.radians(head)
-        c, s = np.cos(th0), np.sin(th0)
-        # the truth estimate: (rho^2, x~, y~) of eq. (3); the bias starts at 0.4
-        ref = reference([x0, y0, th0, x0 * x0 + y0 * y0, c * x0 + s * y0, -s * x0 + c * y0, 0.4], tn)
-        for tag in errors:
-            got = [d["x" + tag][run] / R, d["y" + tag][run] / R, d["theta" + tag][run],
-                   d["zhat" + tag][run, :, 0], d["zhat" + tag][run, :, 1], d["zhat" + tag][run, :, 2]]
-            want = [ref[0], ref[1], ref[2], ref[3], ref[4] + ref[6], ref[5]]  # ẑ2: the biased output
-            errors[tag].append(max(float(np.max(np.abs(g - w))) for g, w in zip(got, want)))
-        # it really loiters: on the circle of radius R at the end, the bias gone
+    errors, refs = _against_reference(d)
+    for ref in refs:  # it really loiters: on the circle of radius R at the end, the bias gone
         assert abs(np.hypot(ref[0][-1], ref[1][-1]) - 1.0) < 1e-3
         assert abs(ref[6][-1]) < 1e-10
     assert max(errors[""]) < 1e-5, errors
@@ -344,18 +363,7 @@ def test_the_toy_target_is_flown_as_registered(flown):
     np.testing.assert_allclose(d["w_tx"][0], 0.05 * t, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(d["w_ty"][0], 0.5 * np.sin(0.1 * t), rtol=1e-12, atol=1e-12)
     vx, a, om = 0.05 / (R / T), 0.5 / R, 0.1 * T  # normalised: speed R/T, length R, time T
-    tn = t / T
-    errors = {"": [], "_half": []}
-    for run, (pos, head) in enumerate((((3.0, -1.0), 20.0), ((-4.0, 5.0), -110.0))):
-        x0, y0, th0 = pos[0] / R, pos[1] / R, np.radians(head)
-        c, s = np.cos(th0), np.sin(th0)
-        ref = reference([x0, y0, th0, x0 * x0 + y0 * y0, c * x0 + s * y0, -s * x0 + c * y0, 0.4], tn,
-                        target=lambda tt: (vx * tt, a * np.sin(om * tt)))
-        for tag in errors:
-            got = [d["w_x" + tag][run] / R, d["w_y" + tag][run] / R, d["w_theta" + tag][run],
-                   d["w_zhat" + tag][run, :, 0], d["w_zhat" + tag][run, :, 1], d["w_zhat" + tag][run, :, 2]]
-            want = [ref[0], ref[1], ref[2], ref[3], ref[4] + ref[6], ref[5]]
-            errors[tag].append(max(float(np.max(np.abs(g - w))) for g, w in zip(got, want)))
+    errors, _ = _against_reference(d, "w_", target=lambda tt: (vx * tt, a * np.sin(om * tt)))
     assert max(errors[""]) < 1e-4, errors
     assert all(h < f / 2 for f, h in zip(errors[""], errors["_half"])), errors
 
@@ -368,20 +376,10 @@ def test_the_toy_wind_is_flown_as_registered(flown):
     a, k, om = 0.1 / (R / T), 0.5 * R, 0.2 * T  # normalised: speed R/T, length R, time T
     np.testing.assert_allclose(d["g_wind"][5:8], [a, k, om], rtol=1e-15)
     assert d["g_wind"][4] == TOY_WIND
-    tn = d["t"] / T
-    errors = {"": [], "_half": []}
-    for run, (pos, head) in enumerate((((3.0, -1.0), 20.0), ((-4.0, 5.0), -110.0))):
-        x0, y0, th0 = pos[0] / R, pos[1] / R, np.radians(head)
-        c, s = np.cos(th0), np.sin(th0)
-        ref = reference([x0, y0, th0, x0 * x0 + y0 * y0, c * x0 + s * y0, -s * x0 + c * y0, 0.4], tn,
-                        wind=lambda x, y, t: (a * np.sin(k * y + om * t), a * np.cos(k * x)))
-        still = reference([x0, y0, th0, x0 * x0 + y0 * y0, c * x0 + s * y0, -s * x0 + c * y0, 0.4], tn)
+    errors, refs = _against_reference(d, "g_", wind=lambda x, y, t: (a * np.sin(k * y + om * t), a * np.cos(k * x)))
+    for (pos, head), ref in zip(STARTS, refs, strict=True):
+        still = reference(_initial(pos, head, R), d["t"] / T)
         assert np.max(np.abs(ref[0] - still[0])) > 0.1  # the wind moves the flight, by more than the tolerance
-        for tag in errors:
-            got = [d["g_x" + tag][run] / R, d["g_y" + tag][run] / R, d["g_theta" + tag][run],
-                   d["g_zhat" + tag][run, :, 0], d["g_zhat" + tag][run, :, 1], d["g_zhat" + tag][run, :, 2]]
-            want = [ref[0], ref[1], ref[2], ref[3], ref[4] + ref[6], ref[5]]
-            errors[tag].append(max(float(np.max(np.abs(g - w))) for g, w in zip(got, want)))
     assert max(errors[""]) < 1e-4, errors
     assert all(h < f / 2 for f, h in zip(errors[""], errors["_half"])), errors
 
