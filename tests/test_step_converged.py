@@ -88,6 +88,17 @@ def _agree_runs(status_a, status_b, settle_a, settle_b, sample, label=""):
     assert np.all(np.abs(settle_a[ok] - settle_b[ok]) <= sample * (1 + 1e-9)), (label, np.abs(settle_a - settle_b).max())
 
 
+def _agree_or_flagged(status_a, status_b, settle_a, settle_b, sample, label=""):
+    """:func:`_agree_runs` for the runs of a discontinuous component: every run either agrees (the
+    same status, settle times both NaN or within one recording sample) or is flagged
+    ``not_step_converged`` at one of the two steps (the engine's refinement found no two successive
+    steps that agree, down to its cap; docs/theory.md §6.1). Returns the flagged runs' mask."""
+    flagged = (status_a == engine.NOT_STEP_CONVERGED) | (status_b == engine.NOT_STEP_CONVERGED)
+    ok = ~flagged
+    _agree_runs(status_a[ok], status_b[ok], settle_a[ok], settle_b[ok], sample, label)
+    return flagged
+
+
 def _agree_datasets(a, b, label):
     """Two simulate() results: status, settle time within one recording sample, the final position
     within the distance flown in one sample (the loiter law of [3] is neutral along the circle, so
@@ -198,10 +209,11 @@ _STEP_CONVERGED_LAWS = [(lab, law) for lab, law in laws_mod.LAWS if law["law"] !
 _TIME_OPTIMAL = [(lab, law) for lab, law in laws_mod.LAWS if law["law"] == "time_optimal"]
 
 
-def _laws_agree(cells, n_starts, horizon, half_step, settle=True):
+def _laws_agree(cells, n_starts, horizon, half_step, settle=True, flagged_ok=False):
     """The `loiter laws` cells (its scenarios, starts and convergence test), every run against half
     the step it used: the same status, none ``step_unstable``, and (``settle``) the settle time
-    within one recording sample."""
+    within one recording sample; ``flagged_ok``: or the run is flagged ``not_step_converged``
+    (:func:`_agree_or_flagged`)."""
     x, y = laws_mod.starts(n_starts)
     j_dt = engine.MET_FIELDS.index("dt_used")
     for law in cells:
@@ -216,10 +228,14 @@ def _laws_agree(cells, n_starts, horizon, half_step, settle=True):
 
                 for (ma, sa), (mb, sb), idx in _against_half_of_used(run, dt, half_step):
                     label = f"{law} {obs} {sensor}"
-                    if settle:
+                    if flagged_ok:
+                        _agree_or_flagged(sa[idx], sb[idx], ma[idx, 0], mb[idx, 0], sc.run.stride * dt, label)
+                    elif settle:
                         _agree_runs(sa[idx], sb[idx], ma[idx, 0], mb[idx, 0], sc.run.stride * dt, label)
                     else:
-                        np.testing.assert_array_equal(sa[idx], sb[idx], err_msg=label)
+                        same = (sa[idx] == sb[idx]) | (sa[idx] == engine.NOT_STEP_CONVERGED) | (
+                            sb[idx] == engine.NOT_STEP_CONVERGED)
+                        assert np.all(same), (label, sa[idx], sb[idx])
                         assert not np.any(sa[idx] == engine.STEP_UNSTABLE), label
 
 
@@ -230,24 +246,22 @@ def test_laws_defaults_are_step_converged_with_few_starts(half_step):
 
 def test_laws_time_optimal_rows_status_is_step_converged(half_step):
     """The time-optimal rows (δ = 0, 0.003, 0.01) from 3 of the table's starts: at dt and at half the
-    step each run used, the same status and no run ``step_unstable``. The exact law states no
-    stiffness for its switches (a jump is not an eigenvalue) and so is never re-run for them; the
-    boundary layers state their slope (|x~|/δ across the singular arc) and are re-run until RK4
-    resolves it (measured: the δ = 0.003 rows down to dt/16, δ = 0.01 to dt/2–dt/8)."""
+    step each run used, the same status or the flag ``not_step_converged``, and no run
+    ``step_unstable``. The law declares itself discontinuous, so every run is refined over the step
+    (docs/theory.md §6.1); the boundary layers also state their slope (|x~|/δ across the singular
+    arc) and are re-run until RK4 resolves it (measured: the δ = 0.003 rows down to dt/16, δ = 0.01 to
+    dt/2–dt/8)."""
     _laws_agree([law for _, law in _TIME_OPTIMAL], 3, laws_mod.QUICK["horizon"], half_step, settle=False)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: the time-optimal loop arrives on the circle along Γ with a miss "
-                                       "the size of the 1 % band, so whether it stays — the settle time, up to a "
-                                       "revolution later — turns on differences far below the step's error "
-                                       "elsewhere. Flown per RK4 stage 49 of the 144 runs (6 starts x 24 cells) "
-                                       "disagree between dt and dt/2; with the command sampled and held "
-                                       "(time_optimal.rate) 18 at 20 Hz and 35 at 10 Hz: the sampled boundary "
-                                       "layers are unstable discrete loops (sample period x |x~|/δ >> 2) whose "
-                                       "chattering amplifies the step's error (docs/theory.md §6.1)")
 def test_laws_time_optimal_rows_settle_times_are_step_converged(half_step):
-    _laws_agree([law for _, law in _TIME_OPTIMAL], 6, laws_mod.QUICK["horizon"], half_step)
+    """The time-optimal rows from 6 of the table's starts (144 runs): every run agrees with the run at
+    half the step it used (status, settle time within one sample) or is flagged
+    ``not_step_converged``. Flown at fixed steps, without the refinement, 49 of the 144 disagree
+    between dt and dt/2 (benchmarks/switch_steps.py: the exact law's settle times do not converge as
+    the step falls, docs/theory.md §6.1)."""
+    _laws_agree([law for _, law in _TIME_OPTIMAL], 6, laws_mod.QUICK["horizon"], half_step, flagged_ok=True)
 
 
 @pytest.mark.slow
@@ -307,19 +321,30 @@ def test_compare_quick_status_is_step_converged(half_step):
     assert not np.any(a["status"].values == engine.STEP_UNSTABLE)
 
 
+#: the compare suite's laws and observers that declare themselves discontinuous (the runs the
+#: refinement may flag)
+_SWITCHING_LAWS = ("sliding_mode", "time_optimal")
+_SWITCHING_OBSERVERS = ("differentiator",)
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: the statuses agree in all 560 runs, but 20 settle times differ "
-                                       "between dt and dt/2 by more than one sample (0.5 s), every one of them a run "
-                                       "of a discontinuous component: the range-only sliding mode law (14 runs), "
-                                       "the exact time-optimal law (4) and the super-twisting differentiator "
-                                       "under sliding_mode_bl (2); the smooth laws, the EKF's included, agree to "
-                                       "0.025 s (docs/theory.md §6.1)")
 def test_compare_quick_is_step_converged(half_step):
-    """`loiter compare --quick` (2 starts per cell of suites/compare.toml): status and settle time."""
+    """`loiter compare --quick` (2 starts per cell of suites/compare.toml): at dt and dt/2 every run
+    has the same status and its settle time within one sample (0.5 s), or is flagged
+    ``not_step_converged`` — and only the runs of a discontinuous law or observer are flagged.
+    (Flown at fixed steps, without the refinement: 20 settle times differed by more than a sample,
+    all of a discontinuous component: the bang-bang sliding mode law 14, the exact time-optimal
+    law 4, the super-twisting differentiator under sliding_mode_bl 2; docs/theory.md §6.1.)"""
     a, b = _compare_quick(half_step)
     sample = 10 * 0.05
-    _agree_runs(a["status"].values.ravel(), b["status"].values.ravel(), a["settle_time"].values.ravel(),
-                b["settle_time"].values.ravel(), sample, "compare")
+    flagged = _agree_or_flagged(a["status"].values.ravel(), b["status"].values.ravel(),
+                                a["settle_time"].values.ravel(), b["settle_time"].values.ravel(), sample, "compare")
+    switching = (np.isin(a["law"].values, _SWITCHING_LAWS) | np.isin(a["observer"].values, _SWITCHING_OBSERVERS))
+    switching = np.repeat(switching, a.sizes["run"])
+    assert not np.any(flagged & ~switching)
+    for ds in (a, b):  # a smooth law's run is never flagged or refined
+        st = ds["status"].values.ravel()
+        assert not np.any((st == engine.NOT_STEP_CONVERGED) & ~switching)
 
 
 def test_the_compare_suites_ekf_run_converges_at_every_step(half_step):

@@ -16,7 +16,7 @@ import numpy as np
 from . import _kernels, engine
 from .errors import ConfigError
 from .scenario import Scenario
-from .simulate import Prepared, check_memory, rerun_step_unstable
+from .simulate import Prepared, check_memory, refine_discontinuous, rerun_step_unstable
 
 _ROWS = ("veh", "tp", "wind", "sp", "ep", "lp")
 _FIXED = ("tk", "ek", "lk", "tick", "n_steps", "dt", "sigma")
@@ -159,4 +159,5 @@ class Batch:
 
         run(pre, np.arange(n))
         rerun_step_unstable(pre, status, run, self.scenario.name)
+        refine_discontinuous(pre, met, status, run, what=self.scenario.name)
         return met, status

@@ -56,6 +56,79 @@ def rerun_step_unstable(pre: "Prepared", status: np.ndarray, run: Callable, what
     log.warning("%s and were re-run with a smaller step (down to dt / %d)%s", head, 2**k, left)
 
 
+#: how many times the runs of a discontinuous component are flown again at half the step until two
+#: successive steps agree (:func:`refine_discontinuous`; down to run.dt / 2**4)
+MAX_REFINEMENTS = 4
+
+
+def discontinuous(pre: "Prepared") -> bool:
+    """Whether the run's guidance law or observer declares itself discontinuous (its config's
+    ``discontinuous``: the bang-bang sliding-mode law, the time-optimal law, the super-twisting
+    differentiator): its settle time is then refined over the step (:func:`refine_discontinuous`)."""
+    return bool(getattr(pre.guidance, "discontinuous", False) or getattr(pre.scenario.observer, "discontinuous", False))
+
+
+def _levels_of(pre: "Prepared", met: np.ndarray) -> np.ndarray:
+    """How many times each run's step was halved (from its ``dt_used``)."""
+    return np.rint(np.log2(pre.dt / met[:, engine.MET_FIELDS.index("dt_used")])).astype(int)
+
+
+def refine_discontinuous(pre: "Prepared", met: np.ndarray, status: np.ndarray, run: Callable,
+                         arrays: tuple = (), what: str = "") -> None:
+    """The step refinement of the runs of a discontinuous component (docs/theory.md §6.1).
+
+    A discontinuous law or observer has no eigenvalue for the step check, and where the exact loop
+    switches or slides the step sets where the switch happens: its settle time is a function of
+    the step. Each run (``met``, ``status``: the results at the step each run used) is flown again
+    at half its step; where the two agree — the same status and the settle times both absent or
+    within one recording sample (``run.stride · run.dt``) — the run keeps its result at the coarser
+    step (so that the run at half the step it records, ``dt_used``, agrees with it); otherwise the
+    run at half the step is compared with the run at a quarter, and so on, down to run.dt / 2**
+    :data:`MAX_REFINEMENTS`. A run whose two finest steps still disagree keeps the finest step's
+    metrics and gets the status ``not_step_converged`` (and no settle time). ``run(p, ids)``
+    integrates the runs ``ids`` with the :class:`Prepared` ``p`` into ``met``, ``status`` and
+    ``arrays`` (other per-run arrays, e.g. the recording) in place. Nothing happens for runs of
+    components that do not declare themselves discontinuous (:func:`discontinuous`)."""
+    if not discontinuous(pre) or MAX_REFINEMENTS <= 0:
+        return
+    j = engine.MET_FIELDS.index("settle_time")
+    sample = pre.stride * pre.dt * (1 + 1e-9)
+    level = _levels_of(pre, met)
+    pending = np.flatnonzero((status != engine.STEP_UNSTABLE) & (level < MAX_REFINEMENTS))
+    n_refined, n_flagged = pending.size, 0
+    flagged = np.flatnonzero((status != engine.STEP_UNSTABLE) & (level >= MAX_REFINEMENTS))
+    while pending.size:
+        nxt = []
+        for L in np.unique(level[pending]):
+            ids = pending[level[pending] == L]
+            keep = [a[ids].copy() for a in (met, status) + tuple(arrays)]
+            p = pre
+            for _ in range(int(L) + 1):
+                p = p.halved()
+            run(p, ids)
+            s0, s1 = keep[0][:, j], met[ids, j]
+            same = ((keep[1] == status[ids]) & (status[ids] != engine.STEP_UNSTABLE)
+                    & ((np.isnan(s0) & np.isnan(s1)) | (np.abs(s0 - s1) <= sample)))
+            for a, k in zip((met, status) + tuple(arrays), keep):  # agreed: the coarser step's result
+                a[ids[same]] = k[same]
+            level[ids[~same]] = L + 1
+            nxt.append(ids[~same])
+        pending = np.concatenate(nxt)
+        done = pending[level[pending] >= MAX_REFINEMENTS]
+        flagged = np.concatenate([flagged, done])
+        pending = pending[level[pending] < MAX_REFINEMENTS]
+    flagged = flagged[status[flagged] != engine.STEP_UNSTABLE]
+    status[flagged] = engine.NOT_STEP_CONVERGED
+    met[flagged, j] = math.nan
+    n_flagged = flagged.size
+    head = f"{what}: " if what else ""
+    log.info("%s%d run(s) of a discontinuous component refined over the step (down to dt / %d)", head, n_refined,
+             2**MAX_REFINEMENTS)
+    if n_flagged:
+        log.warning("%s%d of %d runs of a discontinuous component are not step-converged at dt / %d (status "
+                    "not_step_converged, no settle time)", head, n_flagged, status.size, 2**MAX_REFINEMENTS)
+
+
 def _guarded(fn):
     """``fn`` compiled, returning a float, and NaN where it raises: an exception raised inside the
     parallel engine would otherwise surface as a ``SystemError`` with the batch in an unknown state."""
@@ -347,11 +420,12 @@ def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str
         kernel(pre.args(pre.y0, run_ids), rec, met, status)
 
         def rerun(p, ids):
-            r, m, st = rec[ids], met[ids], status[ids]
+            r, m, st = np.full_like(rec[ids], np.nan), met[ids], status[ids]  # a run may now end earlier
             kernel(p.args(pre.y0[ids], run_ids[ids]), r, m, st)
             rec[ids], met[ids], status[ids] = r, m, st
 
         rerun_step_unstable(pre, status, rerun, sc.name)
+        refine_discontinuous(pre, met, status, rerun, (rec,), sc.name)
         _explain_custom_failures(pre, status, met)
     else:
         args = pre.args(pre.y0, run_ids)

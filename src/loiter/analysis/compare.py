@@ -200,6 +200,8 @@ _SUMMARY_ATTRS = {
     "saturated_fraction": {"units": "1", "long_name": "mean over runs of the saturated fraction of the horizon"},
     "sign_changes_per_min": {"units": "min-1", "long_name": "mean over runs of sign changes of u per minute"},
     "diverged": {"units": "1", "long_name": "fraction of runs diverged or non-finite"},
+    "not_step_converged": {"units": "1", "long_name": "fraction of runs whose settle time is not step-converged "
+                                                      "(status not_step_converged; included in failed)"},
     "velocity_information": {"units": "1", "long_name": "median over runs of the final velocity information "
                                                         "(moving-target observers; NaN otherwise)"},
     "final_velocity_error": {"units": "m s-1", "long_name": "median over runs of the final target-velocity error "
@@ -210,7 +212,8 @@ _SUMMARY_ATTRS = {
 def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
     st = runs["status"]
     ok = st == layout.CONVERGED
-    finished = (st == layout.CONVERGED) | (st == layout.NOT_CONVERGED)
+    # flew the horizon (a run flagged not_step_converged did too: only its settle time is unresolved)
+    finished = (st == layout.CONVERGED) | (st == layout.NOT_CONVERGED) | (st == layout.NOT_STEP_CONVERGED)
     settle = np.where(ok, runs["settle_time"], np.inf)
     capture = np.where(runs["capture_status"] == layout.CONVERGED, runs["capture_time"], np.inf)
 
@@ -234,6 +237,7 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
         "diverged": float(np.mean(~finished)),
         "velocity_information": over("velocity_information", np.median),
         "final_velocity_error": over("final_velocity_error", np.median),
+        "not_step_converged": float(np.mean(st == layout.NOT_STEP_CONVERGED)),
     }
 
 

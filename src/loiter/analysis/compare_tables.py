@@ -18,7 +18,7 @@ __all__ = ["KEY_COLUMNS", "compare_document", "format_markdown", "to_dataframe",
 SUMMARY_FIELDS = ("failed", "settle_time_median", "settle_time_p90", "capture_failed",
                   "capture_time_median", "steady_mean_error", "steady_max_error", "steady_worst_error",
                   "u_rms_ratio", "saturated_fraction", "sign_changes_per_min", "diverged",
-                  "velocity_information", "final_velocity_error")
+                  "velocity_information", "final_velocity_error", "not_step_converged")
 
 def _columns(ds: xr.Dataset) -> list[tuple[str, str]]:
     """``(summary field, column title)`` in table order (titles carry the tolerances)."""
@@ -83,7 +83,10 @@ def compare_document(ds: xr.Dataset) -> Document:
                        "the runs; worst err: the worst run's max; u_rms/(v/R): RMS turn command over the loiter "
                        "rate; saturated: fraction of the time at the turn limit; sign ch./min: sign changes of "
                        "the turn command per minute; (†x): a fraction x of the runs diverged or became non-finite "
-                       "(included in fail, left out of the other columns)."),
+                       "(included in fail, left out of the other columns); (‡x): a fraction x of the runs, of a "
+                       "discontinuous law or observer, whose settle time is not step-converged at dt / 16 "
+                       "(status not_step_converged, docs/theory.md §6.1: included in fail, kept in the other "
+                       "columns)."),
     ]
     columns = tuple(KEY_COLUMNS) + tuple(t for _, t in cols)
     align = ("left",) * len(KEY_COLUMNS) + ("right",) * len(cols)
@@ -101,6 +104,9 @@ def compare_document(ds: xr.Dataset) -> Document:
             row += [_fmt(f, float(ds[f"summary_{f}"].values[i])) for f, _ in cols]
             if float(ds["summary_diverged"].values[i]) > 0:
                 row[len(KEY_COLUMNS)] += f" (†{float(ds['summary_diverged'].values[i]):.2f})"
+            unresolved = float(ds["summary_not_step_converged"].values[i]) if "summary_not_step_converged" in ds else 0.0
+            if unresolved > 0:
+                row[len(KEY_COLUMNS)] += f" (‡{unresolved:.2f})"
             rows.append(tuple(row))
         blocks.append(Block("table", table=Table("", columns, tuple(rows), align)))
     blocks += _motion_blocks(ds)

@@ -73,7 +73,7 @@ GOAL_RATIO = 1.3
 COARSE_TOL = 0.10
 
 SUMMARY = ("time_median", "time_p90", "ratio_mean", "ratio_median", "ratio_p90", "fail",
-           "switches_per_time")
+           "switches_per_time", "not_step_converged")
 
 
 def starts(n: int = FULL["n_starts"], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -148,6 +148,7 @@ def law_table(*, quick: bool = False, seed: int = 0) -> xr.Dataset:
         summary["ratio_p90"][idx] = failure_quantile(r, 0.9)
         summary["fail"][idx] = float(np.mean(~ok))
         summary["switches_per_time"][idx] = float(np.median(switches[idx]))
+        summary["not_step_converged"][idx] = float(np.mean(status[idx] == layout.NOT_STEP_CONVERGED))
 
     # the goal: fast vs [3], state feedback, exact range; also at the coarse tolerance
     i_fast = [lab for lab, _ in LAWS].index("fast")
@@ -201,6 +202,14 @@ def _num(v: float, fmt: str = "{:.2f}") -> str:
     return fmt.format(v)
 
 
+def _fail(c) -> str:
+    """The fail cell: the fraction not converged, and (‡) the part of it whose settle time is not
+    step-converged (a discontinuous law's runs flagged ``not_step_converged``, docs/theory.md §6.1)."""
+    text = f"{100 * float(c.fail):.0f} %"
+    unresolved = float(c.not_step_converged) if "not_step_converged" in c else 0.0
+    return text + (f" (‡{100 * unresolved:.0f} %)" if unresolved > 0 else "")
+
+
 def law_document(ds: xr.Dataset) -> Document:
     """The table (one row per law × observer × noise; state feedback once, it ignores the sensor)
     between the description of the starts and the goal line."""
@@ -209,7 +218,9 @@ def law_document(ds: xr.Dataset) -> Document:
         f"Starts: {a['n_starts']} fixed (seed {a['seed']}), {a['start_radius_min']:g}–{a['start_radius_max']:g} R "
         f"from the target, any bearing; horizon {a['horizon']:g} R/v; HALE vehicle (R = {a['loiter_radius_m']:.1f} m, "
         f"R/v = {a['time_scale_s']:.3f} s, umax = 1); RK4, dt = {a['dt']:.4f} R/v. Times in R/v; "
-        "quantiles count a failure as never.")
+        "quantiles count a failure as never; fail (‡x %): x % of the runs, of the time-optimal law, are not "
+        "step-converged (their settle time differs between dt / 8 and dt / 16 by more than a recording sample, "
+        "docs/theory.md §6.1) and are counted as failures.")
     columns = ("observer", "noise", "law", "time-to-1 % median", "p90", "ratio mean", "ratio median", "ratio p90",
                "fail", "switches / (R/v)")
     rows = []
@@ -223,7 +234,7 @@ def law_document(ds: xr.Dataset) -> Document:
                     str(obs), str(noise) if obs != "state feedback" else "(truth)", str(law),
                     _num(float(c.time_median), "{:.1f}"), _num(float(c.time_p90), "{:.1f}"),
                     _num(float(c.ratio_mean)), _num(float(c.ratio_median)),
-                    _num(float(c.ratio_p90)), f"{100 * float(c.fail):.0f} %",
+                    _num(float(c.ratio_p90)), _fail(c),
                     _num(float(c.switches_per_time))))
     met = "met" if a["goal_met"] else "NOT met"
     goal = (

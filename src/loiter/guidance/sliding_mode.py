@@ -97,6 +97,13 @@ class SlidingModeLaw(LawBase):
                              "the airspeed) must be < 1: reduce gamma or delta")
         return self
 
+    @property
+    def discontinuous(self) -> bool:
+        """The bang-bang law (``eps = 0``) switches: its runs' settle times are refined over the step
+        (:func:`loiter.simulate.refine_discontinuous`, docs/theory.md §6.1); the boundary layer is
+        continuous (its slope is stated to the step check instead)."""
+        return self.eps == 0.0
+
     def pack(self, norm: Normalisation, umax: float) -> tuple[int, np.ndarray]:
         p = self.base_params(umax)
         p[4], p[5], p[6] = self.gamma, self.delta, self.eps

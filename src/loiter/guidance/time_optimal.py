@@ -76,6 +76,14 @@ class TimeOptimalLaw(LawBase):
     rate: Frequency = Field(0.0, ge=0.0)
 
     @property
+    def discontinuous(self) -> bool:
+        """Always: the exact law jumps on the switching curves, and its boundary layers (``delta >
+        0``) keep the jumps of the cut loci and the plain R arc inside the barrier; its runs' settle
+        times are refined over the step (:func:`loiter.simulate.refine_discontinuous`,
+        docs/theory.md §6.1)."""
+        return True
+
+    @property
     def sample_period(self) -> float:
         """The guidance sample period [s] (``0``: the command is evaluated at every RK4 stage)."""
         return 1.0 / self.rate if self.rate > 0.0 else 0.0

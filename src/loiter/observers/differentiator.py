@@ -62,6 +62,9 @@ class SuperTwistingDifferentiator(Frozen):
     lipschitz: float = Field(4.0, gt=0.0, allow_inf_nan=False)
 
     n_states: ClassVar[int] = 2
+    #: ``w2'`` is discontinuous at ``w1 = ρ``: the settle times of its runs are refined over the step
+    #: (:func:`loiter.simulate.refine_discontinuous`, docs/theory.md §6.1)
+    discontinuous: ClassVar[bool] = True
 
     def pack(self, norm: Normalisation) -> tuple[int, np.ndarray]:
         p = np.zeros(N_PARAMS)

@@ -1,0 +1,128 @@
+"""The step refinement of the runs of discontinuous components (:func:`loiter.simulate.refine_discontinuous`,
+docs/theory.md §6.1): the policy on made-up settle times, and on real runs that the run recorded
+at ``dt_used`` agrees with the run at half that step."""
+
+from __future__ import annotations
+
+import importlib
+import math
+
+import numpy as np
+import pytest
+
+import loiter
+from loiter import engine
+from loiter.batch import Batch
+
+simulate_mod = importlib.import_module("loiter.simulate")
+J_SETTLE = engine.MET_FIELDS.index("settle_time")
+J_DT = engine.MET_FIELDS.index("dt_used")
+SLIDING = loiter.Scenario().replace(**{"guidance": {"law": "sliding_mode"}, "observer": {"kind": "state_feedback"},
+                                       "vehicle.bank_limit": 40.0, "guidance.radius": 250.0})
+
+
+def _fake(pre, table):
+    """``run(p, ids)`` for made-up runs: run ``i`` at ``pre.dt / 2**L`` has the status and settle
+    time ``table[i][L]`` (settle in recording samples; None: not converged)."""
+    sample = pre.stride * pre.dt
+    calls = []
+
+    def run(p, ids, met, status):
+        L = int(round(math.log2(pre.dt / p.dt)))
+        calls.append((L, list(ids)))
+        for i in ids:
+            s = table[i][L]
+            status[i] = engine.NOT_CONVERGED if s is None else engine.CONVERGED
+            met[i, J_SETTLE] = math.nan if s is None else s * sample
+            met[i, J_DT] = p.dt
+    return run, calls
+
+
+def _policy(table):
+    pre = simulate_mod.Prepared(SLIDING)
+    n = len(table)
+    met, status = np.full((n, engine.N_MET), np.nan), np.zeros(n, np.int8)
+    run, calls = _fake(pre, table)
+    run(pre, np.arange(n), met, status)
+    simulate_mod.refine_discontinuous(pre, met, status, lambda p, ids: run(p, ids, met, status))
+    return pre, met, status, calls
+
+
+def test_the_policy_keeps_the_coarser_step_of_the_first_agreeing_pair_and_flags_at_the_cap():
+    table = [
+        [10.0, 10.6, 30.0, 30.0, 30.0],  # dt and dt/2 agree: kept at dt (bitwise the run at dt)
+        [10.0, 20.0, 25.0, 25.4, 25.9],  # dt/4 and dt/8 agree: the run at dt/4
+        [10.0, 20.0, 30.0, 40.0, 50.0],  # never: flagged at dt/16
+        [None, None, 5.0, 5.0, 5.0],     # not converged at dt and dt/2: agree (both without a settle time)
+        [None, 7.0, 7.2, 7.0, 7.0],      # the status differs at dt: dt/2 and dt/4 agree
+        [10.0, 10.0, 10.0, 10.0, None],  # agrees at once (the finer steps are not flown)
+    ]
+    pre, met, status, calls = _policy(table)
+    levels = np.rint(np.log2(pre.dt / met[:, J_DT])).astype(int)
+    np.testing.assert_array_equal(levels, [0, 2, 4, 0, 1, 0])
+    np.testing.assert_array_equal(status, [engine.CONVERGED, engine.CONVERGED, engine.NOT_STEP_CONVERGED,
+                                           engine.NOT_CONVERGED, engine.CONVERGED, engine.CONVERGED])
+    sample = pre.stride * pre.dt
+    np.testing.assert_allclose(met[[0, 1, 4, 5], J_SETTLE] / sample, [10.0, 25.0, 7.0, 10.0])
+    assert math.isnan(met[2, J_SETTLE]) and math.isnan(met[3, J_SETTLE])
+    # each level is flown only for the runs still disagreeing
+    assert calls[1:] == [(1, [0, 1, 2, 3, 4, 5]), (2, [1, 2, 4]), (3, [1, 2]), (4, [2])]
+
+
+def test_a_continuous_law_is_not_refined():
+    sc = loiter.Scenario().replace(**{"guidance": {"law": "smooth"}})
+    pre = simulate_mod.Prepared(sc)
+    assert not simulate_mod.discontinuous(pre)
+    met, status = np.zeros((1, engine.N_MET)), np.zeros(1, np.int8)
+    simulate_mod.refine_discontinuous(pre, met, status, lambda p, ids: pytest.fail("refined a smooth law"))
+
+
+@pytest.mark.parametrize(("section", "value", "expected"), [
+    ("guidance", {"law": "sliding_mode"}, True), ("guidance", {"law": "sliding_mode", "eps": 0.05}, False),
+    ("guidance", {"law": "time_optimal"}, True), ("guidance", {"law": "time_optimal", "delta": 0.01}, True),
+    ("guidance", {"law": "smooth"}, False), ("guidance", {"law": "fast"}, False),
+    ("observer", {"kind": "differentiator"}, True), ("observer", {"kind": "luenberger"}, False),
+])
+def test_which_components_declare_themselves_discontinuous(section, value, expected):
+    sc = loiter.Scenario().replace(**{"vehicle.bank_limit": 40.0, "guidance.radius": 250.0})
+    if section == "observer":
+        sc = sc.replace(**{"guidance": {"law": "sliding_mode", "eps": 0.05}, "observer": value})
+    else:
+        sc = sc.replace(guidance=value)
+    assert simulate_mod.discontinuous(simulate_mod.Prepared(sc)) is expected
+
+
+def test_a_refined_run_agrees_with_the_run_at_half_the_step_it_records():
+    """Bang-bang sliding mode in state feedback from four starts: every run's settle time agrees
+    within one recording sample with the same run flown (without refinement) at half its ``dt_used``,
+    or the run is flagged ``not_step_converged``."""
+    x = np.array([4.0, -3.0, 0.5, 6.0])
+    y = np.array([1.0, 5.0, -0.2, -4.0])
+    sc = SLIDING.replace(**{"run.horizon": 200 * SLIDING.normalisation().time})
+    met, status = Batch(sc, x, y).run(early_stop=True, hold=2 * math.pi)
+    pre = simulate_mod.Prepared(sc)
+    sample = pre.stride * pre.dt
+    level = np.rint(np.log2(pre.dt / met[:, J_DT])).astype(int)
+    refine = simulate_mod.MAX_REFINEMENTS
+    simulate_mod.MAX_REFINEMENTS = 0
+    try:
+        for i in range(x.size):
+            if status[i] == engine.NOT_STEP_CONVERGED:
+                continue
+            orig = simulate_mod.Prepared.__init__
+
+            def init(self, *a, _k=level[i] + 1, **kw):
+                orig(self, *a, **kw)
+                for _ in range(_k):
+                    self.__dict__.update(self.halved().__dict__)
+
+            simulate_mod.Prepared.__init__ = init
+            try:
+                m2, s2 = Batch(sc, x[i:i + 1], y[i:i + 1], run_ids=[i]).run(early_stop=True, hold=2 * math.pi)
+            finally:
+                simulate_mod.Prepared.__init__ = orig
+            assert s2[0] == status[i]
+            a, b = met[i, J_SETTLE], m2[0, J_SETTLE]
+            assert (math.isnan(a) and math.isnan(b)) or abs(a - b) <= sample * (1 + 1e-9), (i, a / sample, b / sample)
+    finally:
+        simulate_mod.MAX_REFINEMENTS = refine
