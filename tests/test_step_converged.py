@@ -330,13 +330,17 @@ _SWITCHING_OBSERVERS = ("differentiator",)
 @pytest.mark.slow
 def test_compare_quick_is_step_converged(half_step):
     """`loiter compare --quick` (2 starts per cell of suites/compare.toml): at dt and dt/2 every run
-    has the same status and its settle time within one sample (0.5 s), or is flagged
+    has the same status and its settle time within one recording sample (0.25 s), or is flagged
     ``not_step_converged`` — and only the runs of a discontinuous law or observer are flagged.
-    (Flown at fixed steps, without the refinement: 20 settle times differed by more than a sample,
+    (Flown at fixed steps, without the refinement: 20 settle times differed by more than 0.5 s,
     all of a discontinuous component: the bang-bang sliding mode law 14, the exact time-optimal
     law 4, the super-twisting differentiator under sliding_mode_bl 2; docs/theory.md §6.1.)"""
+    from loiter.analysis.compare_suite import _load, default_suite_path
+
     a, b = _compare_quick(half_step)
-    sample = 10 * 0.05
+    cells = _load(default_suite_path())[1]
+    sample = max(c.sc.run.stride * c.sc.run.dt for c in cells)  # 10 x 0.025 s: one recording sample
+    assert sample == pytest.approx(0.25)
     flagged = _agree_or_flagged(a["status"].values.ravel(), b["status"].values.ravel(),
                                 a["settle_time"].values.ravel(), b["settle_time"].values.ravel(), sample, "compare")
     switching = (np.isin(a["law"].values, _SWITCHING_LAWS) | np.isin(a["observer"].values, _SWITCHING_OBSERVERS))
@@ -434,3 +438,56 @@ def test_the_papers_observer_error_grows_by_rk4s_truncation_error_only(name, hal
     assert 1e-12 < rise[0] < 1e-5, rise  # well above round-off, and small
     assert 16 / 1.5 < rise[0] / rise[1] < 16 * 1.5, rise  # the leading term is dt⁴ ...
     assert rise[2] < rise[1] / 16 * 1.5, rise  # ... and it keeps falling at least as fast
+
+
+# --- the measurements behind the refinement (docs/theory.md §6.1; benchmarks/switch_steps.py) -----
+
+def _fixed_steps(fly, levels, monkeypatch):
+    """``fly()`` -> (met, status) at dt / 2**k, k = 0..levels, the refinement switched off."""
+    monkeypatch.setattr(simulate_mod, "MAX_REFINEMENTS", 0)
+    orig = simulate_mod.Prepared.__init__
+    out = []
+    for k in range(levels + 1):
+        def init(self, *a, _k=k, **kw):
+            orig(self, *a, **kw)
+            for _ in range(_k):
+                self.__dict__.update(self.halved().__dict__)
+
+        monkeypatch.setattr(simulate_mod.Prepared, "__init__", init)
+        out.append(fly())
+    monkeypatch.setattr(simulate_mod.Prepared, "__init__", orig)
+    return out
+
+
+@pytest.mark.slow
+def test_switching_settle_times_over_the_step(monkeypatch):
+    """What the refinement rests on, at fixed steps dt .. dt/16. The bang-bang sliding-mode law
+    (compare suite, far start 1, the paper's observer α = 3) converges at first order: the settle
+    time's differences between successive steps are 4.3, 1.2, 0.6, 0.2 samples (halving), so two
+    successive steps agree within a sample from dt/4 on. The exact time-optimal law (law table,
+    state feedback, start 3 of 6) does not converge: 26, 1.1, 29 and 27 samples."""
+    from loiter.analysis.compare import _starts
+    from loiter.analysis.compare_suite import _load, default_suite_path
+
+    suite, cells, _ = _load(default_suite_path())
+    cell = next(c for c in cells if (c.scenario, c.law, c.observer) == ("far", "sliding_mode", "luenberger"))
+    entry = {s.name: s for s in suite.scenarios}["far"]
+    x, y, _ = _starts(suite, entry, 2)
+    sc = cell.sc
+    sample = sc.run.stride * sc.run.dt / sc.normalisation().time
+    res = _fixed_steps(lambda: Batch(sc, x[1:], y[1:], run_ids=[1]).run(early_stop=False, tol=suite.tolerance), 4,
+                       monkeypatch)
+    assert all(r[1][0] == engine.CONVERGED for r in res)
+    d = np.abs(np.diff([r[0][0, 0] for r in res])) / sample
+    np.testing.assert_allclose(d, [4.3, 1.2, 0.6, 0.2], atol=0.15)
+    assert d[0] > 1 and np.all(d[2:] <= 1) and np.all(d[1:] < d[:-1])
+
+    x, y = laws_mod.starts(6)
+    law = {"law": "time_optimal", "delta": 0.0}
+    sc = laws_mod._scenario(law, {"kind": "state_feedback"}, None, laws_mod.QUICK["horizon"], 0)
+    sample = sc.run.stride * sc.run.dt / sc.normalisation().time
+    res = _fixed_steps(lambda: Batch(sc, x[3:4], y[3:4], run_ids=[3]).run(early_stop=True, hold=2.0 * math.pi), 4,
+                       monkeypatch)
+    assert all(r[1][0] == engine.CONVERGED for r in res)
+    d = np.abs(np.diff([r[0][0, 0] for r in res])) / sample
+    np.testing.assert_allclose(d, [26.1, 1.1, 29.3, 26.7], atol=0.15)
