@@ -33,7 +33,8 @@ def test_netcdf_round_trip_has_the_named_variables_and_provenance(tmp_path, batc
     assert list(res.component.values) == ["z1", "z2", "z3"]
     assert res.status.dims == ("run",)
     assert list(res.status.attrs["flag_meanings"].split()) == ["converged", "not_converged", "diverged",
-                                                               "non_finite", "step_unstable"]
+                                                               "non_finite", "step_unstable",
+                                                               "not_step_converged"]
     for name in NAMED:
         np.testing.assert_array_equal(res[name].values, ds[name].values, err_msg=name)
     np.testing.assert_array_equal(res.time.values, ds.time.values)

@@ -65,16 +65,24 @@ def _levels(dt_used, dt):
     return np.rint(np.log2(dt / np.asarray(dt_used))).astype(int)
 
 
-def _against_half_of_used(run, dt, half_step):
+def _against_half_of_used(run, dt, half_step, fixed=False):
     """``run()`` -> (result, dt_used per run); then, per halving level ``L`` the runs came out with,
     the same call with every step halved ``L + 1`` times: ``[(a, b, runs at that level), ...]`` —
-    each run compared with the run at half the step it actually used (so a re-run is checked too)."""
+    each run compared with the run at half the step it actually used (so a re-run is checked too).
+    ``fixed``: the runs at half the step are flown at that step, without the refinement of
+    discontinuous components (the run the refinement compared a run with: its certificate)."""
     a, used = run()
     lev = _levels(used, dt)
     out = []
     for L in np.unique(lev):
-        with half_step(int(L) + 1):
-            b, _ = run()
+        refine = simulate_mod.MAX_REFINEMENTS
+        if fixed:
+            simulate_mod.MAX_REFINEMENTS = 0
+        try:
+            with half_step(int(L) + 1):
+                b, _ = run()
+        finally:
+            simulate_mod.MAX_REFINEMENTS = refine
         out.append((a, b, np.flatnonzero(lev == L)))
     return out
 
@@ -226,7 +234,7 @@ def _laws_agree(cells, n_starts, horizon, half_step, settle=True, flagged_ok=Fal
                     met, status = Batch(sc, x, y).run(early_stop=True, hold=2.0 * math.pi)
                     return (met, status), met[:, j_dt]
 
-                for (ma, sa), (mb, sb), idx in _against_half_of_used(run, dt, half_step):
+                for (ma, sa), (mb, sb), idx in _against_half_of_used(run, dt, half_step, fixed=flagged_ok):
                     label = f"{law} {obs} {sensor}"
                     if flagged_ok:
                         _agree_or_flagged(sa[idx], sb[idx], ma[idx, 0], mb[idx, 0], sc.run.stride * dt, label)
@@ -257,10 +265,12 @@ def test_laws_time_optimal_rows_status_is_step_converged(half_step):
 @pytest.mark.slow
 def test_laws_time_optimal_rows_settle_times_are_step_converged(half_step):
     """The time-optimal rows from 6 of the table's starts (144 runs): every run agrees with the run at
-    half the step it used (status, settle time within one sample) or is flagged
+    half the step it used (status, settle time within one sample; flown at that step) or is flagged
     ``not_step_converged``. Flown at fixed steps, without the refinement, 49 of the 144 disagree
     between dt and dt/2 (benchmarks/switch_steps.py: the exact law's settle times do not converge as
-    the step falls, docs/theory.md §6.1)."""
+    the step falls, docs/theory.md §6.1). (The table flown at dt/2, refined, against the table at
+    dt: not asserted — the exact law's settle times have no step-converged value, and a run
+    accepted at one step can be refined on to a different plateau at the next.)"""
     _laws_agree([law for _, law in _TIME_OPTIMAL], 6, laws_mod.QUICK["horizon"], half_step, flagged_ok=True)
 
 

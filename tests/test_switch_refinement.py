@@ -28,7 +28,7 @@ def _fake(pre, table):
     calls = []
 
     def run(p, ids, met, status):
-        L = int(round(math.log2(pre.dt / p.dt)))
+        L = round(math.log2(pre.dt / p.dt))
         calls.append((L, list(ids)))
         for i in ids:
             s = table[i][L]
@@ -70,7 +70,7 @@ def test_the_policy_keeps_the_coarser_step_of_the_first_agreeing_pair_and_flags_
 
 
 def test_a_continuous_law_is_not_refined():
-    sc = loiter.Scenario().replace(**{"guidance": {"law": "smooth"}})
+    sc = loiter.Scenario().replace(guidance={"law": "smooth"})
     pre = simulate_mod.Prepared(sc)
     assert not simulate_mod.discontinuous(pre)
     met, status = np.zeros((1, engine.N_MET)), np.zeros(1, np.int8)
@@ -86,7 +86,7 @@ def test_a_continuous_law_is_not_refined():
 def test_which_components_declare_themselves_discontinuous(section, value, expected):
     sc = loiter.Scenario().replace(**{"vehicle.bank_limit": 40.0, "guidance.radius": 250.0})
     if section == "observer":
-        sc = sc.replace(**{"guidance": {"law": "sliding_mode", "eps": 0.05}, "observer": value})
+        sc = sc.replace(guidance={"law": "sliding_mode", "eps": 0.05}, observer=value)
     else:
         sc = sc.replace(guidance=value)
     assert simulate_mod.discontinuous(simulate_mod.Prepared(sc)) is expected
@@ -111,8 +111,8 @@ def test_a_refined_run_agrees_with_the_run_at_half_the_step_it_records():
                 continue
             orig = simulate_mod.Prepared.__init__
 
-            def init(self, *a, _k=level[i] + 1, **kw):
-                orig(self, *a, **kw)
+            def init(self, *a, _k=level[i] + 1, _orig=orig, **kw):
+                _orig(self, *a, **kw)
                 for _ in range(_k):
                     self.__dict__.update(self.halved().__dict__)
 

@@ -61,19 +61,19 @@ def rerun_step_unstable(pre: "Prepared", status: np.ndarray, run: Callable, what
 MAX_REFINEMENTS = 4
 
 
-def discontinuous(pre: "Prepared") -> bool:
+def discontinuous(pre: Prepared) -> bool:
     """Whether the run's guidance law or observer declares itself discontinuous (its config's
     ``discontinuous``: the bang-bang sliding-mode law, the time-optimal law, the super-twisting
     differentiator): its settle time is then refined over the step (:func:`refine_discontinuous`)."""
     return bool(getattr(pre.guidance, "discontinuous", False) or getattr(pre.scenario.observer, "discontinuous", False))
 
 
-def _levels_of(pre: "Prepared", met: np.ndarray) -> np.ndarray:
+def _levels_of(pre: Prepared, met: np.ndarray) -> np.ndarray:
     """How many times each run's step was halved (from its ``dt_used``)."""
     return np.rint(np.log2(pre.dt / met[:, engine.MET_FIELDS.index("dt_used")])).astype(int)
 
 
-def refine_discontinuous(pre: "Prepared", met: np.ndarray, status: np.ndarray, run: Callable,
+def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run: Callable,
                          arrays: tuple = (), what: str = "") -> None:
     """The step refinement of the runs of a discontinuous component (docs/theory.md §6.1).
 

@@ -63,7 +63,8 @@ class TimeOptimalLaw(LawBase):
         the law at every RK4 stage, where a switch falls where the step puts it. Neither makes the
         law's settle times step-converged (measured, docs/theory.md §6.1: the sampled boundary
         layers are unstable discrete loops; the exact law at 20 Hz never holds a 1 % band), so the
-        law table and the compare suite fly it per stage.
+        law table and the compare suite fly it per stage, with the engine's step refinement of
+        discontinuous components (:attr:`discontinuous`).
 
     Notes
     -----
