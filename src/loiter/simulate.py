@@ -70,7 +70,8 @@ def discontinuous(pre: Prepared) -> bool:
 
 def _levels_of(pre: Prepared, met: np.ndarray) -> np.ndarray:
     """How many times each run's step was halved (from its ``dt_used``)."""
-    return np.rint(np.log2(pre.dt / met[:, engine.MET_FIELDS.index("dt_used")])).astype(int)
+    used = met[:, engine.MET_FIELDS.index("dt_used")]
+    return np.rint(np.log2(pre.dt / np.where(np.isfinite(used), used, pre.dt))).astype(int)
 
 
 def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run: Callable,
@@ -122,8 +123,8 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     met[flagged, j] = math.nan
     n_flagged = flagged.size
     head = f"{what}: " if what else ""
-    log.info("%s%d run(s) of a discontinuous component refined over the step (down to dt / %d)", head, n_refined,
-             2**MAX_REFINEMENTS)
+    log.debug("%s%d run(s) of a discontinuous component refined over the step (down to dt / %d)", head, n_refined,
+              2**MAX_REFINEMENTS)
     if n_flagged:
         log.warning("%s%d of %d runs of a discontinuous component are not step-converged at dt / %d (status "
                     "not_step_converged, no settle time)", head, n_flagged, status.size, 2**MAX_REFINEMENTS)
