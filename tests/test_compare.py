@@ -154,7 +154,10 @@ def test_quick_run_has_every_cell_and_finite_numbers(quick):
     assert np.all(ds.steady_max_error.values[finished] >= ds.steady_mean_error.values[finished])
 
     failed = ds.summary_failed.values
-    np.testing.assert_allclose(failed, 1.0 - ok.mean(axis=1))
+    # a run flagged not_step_converged is neither converged nor failed (docs/theory.md §6.1)
+    flagged = ds.status.values == engine.NOT_STEP_CONVERGED
+    np.testing.assert_allclose(failed, 1.0 - ok.mean(axis=1) - flagged.mean(axis=1))
+    np.testing.assert_allclose(ds.summary_not_step_converged.values, flagged.mean(axis=1))
     assert np.all(np.isfinite(ds.summary_settle_time_median.values[failed < 0.5]))
     assert np.all(np.isinf(ds.summary_settle_time_median.values[failed > 0.5]))
     assert np.all(np.isfinite(ds.summary_settle_time_p90.values[failed == 0]))

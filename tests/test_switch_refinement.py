@@ -126,3 +126,21 @@ def test_a_refined_run_agrees_with_the_run_at_half_the_step_it_records():
             assert (math.isnan(a) and math.isnan(b)) or abs(a - b) <= sample * (1 + 1e-9), (i, a / sample, b / sample)
     finally:
         simulate_mod.MAX_REFINEMENTS = refine
+
+
+def test_a_flagged_run_is_neither_converged_nor_failed_in_the_compare_summary():
+    from loiter.analysis import compare
+
+    names = ("capture_time", "steady_mean_error", "steady_max_error", "u_rms_ratio", "saturated_fraction",
+             "sign_changes_per_min", "velocity_information", "final_velocity_error")
+    runs = {k: np.array([1.0, 2.0, 3.0, 4.0]) for k in names}
+    runs["status"] = np.array([engine.CONVERGED, engine.NOT_CONVERGED, engine.NOT_STEP_CONVERGED, engine.CONVERGED],
+                              np.int8)
+    runs["capture_status"] = np.array([engine.CONVERGED, engine.NOT_STEP_CONVERGED, engine.CONVERGED,
+                                       engine.CONVERGED], np.int8)
+    runs["settle_time"] = np.array([10.0, np.nan, np.nan, 30.0])
+    s = compare._summary(runs)
+    assert s["failed"] == 0.25 and s["not_step_converged"] == 0.25 and s["diverged"] == 0.0
+    assert s["settle_time_median"] == 30.0  # over 10, never, 30: the flagged run left out
+    assert s["capture_failed"] == 0.0 and s["capture_time_median"] == 3.0
+    assert s["steady_worst_error"] == 4.0  # the flagged run flew the horizon: its errors are kept

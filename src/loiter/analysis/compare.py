@@ -14,7 +14,9 @@ Definitions (all in physical units):
 * **converged** — from the settle time to the end of the horizon (and for at least one revolution)
   the drone stays within ``tolerance · R`` of the loiter circle, flying it in the loiter direction
   (the engine's band check). ``settle_time`` is that time; ``failed`` the fraction of runs that
-  do not converge (including diverged and non-finite runs). The same with ``capture_tolerance``
+  do not converge (including diverged and non-finite runs; a run of a discontinuous component
+  flagged ``not_step_converged``, docs/theory.md §6.1, is neither converged nor failed, is left out
+  of the settle-time quantiles and is counted in ``not_step_converged``). The same with ``capture_tolerance``
   gives ``capture_time`` / ``capture_failed``: a coarse "did it reach the circle at all".
 * **settle-time quantiles** are over *all* runs, a failed run counting as never: the median is
   ``inf`` ("not reached") when more than half the runs fail, the 90th percentile when more than
@@ -188,7 +190,8 @@ _RUN_ATTRS = {
 }
 
 _SUMMARY_ATTRS = {
-    "failed": {"units": "1", "long_name": "fraction of runs not converged at the tolerance"},
+    "failed": {"units": "1", "long_name": "fraction of runs not converged at the tolerance (runs flagged "
+                                          "not_step_converged excluded: see not_step_converged)"},
     "settle_time_median": {"units": "s", "long_name": "median settle time over all runs (inf: not reached)"},
     "settle_time_p90": {"units": "s", "long_name": "90th percentile of the settle time over all runs (inf: not reached)"},
     "capture_failed": {"units": "1", "long_name": "fraction of runs not converged at the capture tolerance"},
@@ -200,8 +203,8 @@ _SUMMARY_ATTRS = {
     "saturated_fraction": {"units": "1", "long_name": "mean over runs of the saturated fraction of the horizon"},
     "sign_changes_per_min": {"units": "min-1", "long_name": "mean over runs of sign changes of u per minute"},
     "diverged": {"units": "1", "long_name": "fraction of runs diverged or non-finite"},
-    "not_step_converged": {"units": "1", "long_name": "fraction of runs whose settle time is not step-converged "
-                                                      "(status not_step_converged; included in failed)"},
+    "not_step_converged": {"units": "1", "long_name": "fraction of runs whose outcome is not step-converged "
+                                                      "(status not_step_converged; neither converged nor failed)"},
     "velocity_information": {"units": "1", "long_name": "median over runs of the final velocity information "
                                                         "(moving-target observers; NaN otherwise)"},
     "final_velocity_error": {"units": "m s-1", "long_name": "median over runs of the final target-velocity error "
@@ -212,10 +215,15 @@ _SUMMARY_ATTRS = {
 def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
     st = runs["status"]
     ok = st == layout.CONVERGED
+    # a run flagged not_step_converged has no step-converged outcome: neither converged nor failed;
+    # the settle-time quantiles are over the other runs
+    known = st != layout.NOT_STEP_CONVERGED
     # flew the horizon (a run flagged not_step_converged did too: only its settle time is unresolved)
     finished = (st == layout.CONVERGED) | (st == layout.NOT_CONVERGED) | (st == layout.NOT_STEP_CONVERGED)
-    settle = np.where(ok, runs["settle_time"], np.inf)
-    capture = np.where(runs["capture_status"] == layout.CONVERGED, runs["capture_time"], np.inf)
+    settle = np.where(ok, runs["settle_time"], np.inf)[known]
+    cap_ok = runs["capture_status"] == layout.CONVERGED
+    cap_known = runs["capture_status"] != layout.NOT_STEP_CONVERGED
+    capture = np.where(cap_ok, runs["capture_time"], np.inf)[cap_known]
 
     def over(name, fn):
         vals = runs[name][finished]
@@ -223,11 +231,11 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
         return float(fn(vals)) if vals.size else math.nan
 
     return {
-        "failed": float(1.0 - ok.mean()),
-        "settle_time_median": failure_quantile(settle, 0.5),
-        "settle_time_p90": failure_quantile(settle, 0.9),
-        "capture_failed": float(1.0 - (runs["capture_status"] == layout.CONVERGED).mean()),
-        "capture_time_median": failure_quantile(capture, 0.5),
+        "failed": float(np.mean(~ok & known)),
+        "settle_time_median": failure_quantile(settle, 0.5) if settle.size else math.nan,
+        "settle_time_p90": failure_quantile(settle, 0.9) if settle.size else math.nan,
+        "capture_failed": float(np.mean(~cap_ok & cap_known)),
+        "capture_time_median": failure_quantile(capture, 0.5) if capture.size else math.nan,
         "steady_mean_error": over("steady_mean_error", np.median),
         "steady_max_error": over("steady_max_error", np.median),
         "steady_worst_error": over("steady_max_error", np.max),

@@ -139,14 +139,17 @@ def law_table(*, quick: bool = False, seed: int = 0) -> xr.Dataset:
     ratio = settle / tmin
     summary = {name: np.full(shape[:3], np.nan) for name in SUMMARY}
     for idx in np.ndindex(*shape[:3]):
-        t, r = settle[idx], ratio[idx]
+        # a run flagged not_step_converged has no step-converged outcome: left out of every column
+        known = status[idx] != layout.NOT_STEP_CONVERGED
+        t, r = settle[idx][known], ratio[idx][known]
         ok = np.isfinite(t)
-        summary["time_median"][idx] = failure_quantile(t, 0.5)
-        summary["time_p90"][idx] = failure_quantile(t, 0.9)
-        summary["ratio_mean"][idx] = float(np.mean(r[ok])) if ok.any() else math.nan
-        summary["ratio_median"][idx] = failure_quantile(r, 0.5)
-        summary["ratio_p90"][idx] = failure_quantile(r, 0.9)
-        summary["fail"][idx] = float(np.mean(~ok))
+        if t.size:
+            summary["time_median"][idx] = failure_quantile(t, 0.5)
+            summary["time_p90"][idx] = failure_quantile(t, 0.9)
+            summary["ratio_mean"][idx] = float(np.mean(r[ok])) if ok.any() else math.nan
+            summary["ratio_median"][idx] = failure_quantile(r, 0.5)
+            summary["ratio_p90"][idx] = failure_quantile(r, 0.9)
+        summary["fail"][idx] = float(np.sum(~ok)) / status[idx].size
         summary["switches_per_time"][idx] = float(np.median(switches[idx]))
         summary["not_step_converged"][idx] = float(np.mean(status[idx] == layout.NOT_STEP_CONVERGED))
 
@@ -203,8 +206,9 @@ def _num(v: float, fmt: str = "{:.2f}") -> str:
 
 
 def _fail(c) -> str:
-    """The fail cell: the fraction not converged, and (‡) the part of it whose settle time is not
-    step-converged (a discontinuous law's runs flagged ``not_step_converged``, docs/theory.md §6.1)."""
+    """The fail cell: the fraction of the runs not converged, and (‡) the fraction whose outcome is
+    not step-converged (a discontinuous law's runs flagged ``not_step_converged``, docs/theory.md
+    §6.1: counted neither as converged nor as failed, left out of the times and ratios)."""
     text = f"{100 * float(c.fail):.0f} %"
     unresolved = float(c.not_step_converged) if "not_step_converged" in c else 0.0
     return text + (f" (‡{100 * unresolved:.0f} %)" if unresolved > 0 else "")
@@ -218,9 +222,9 @@ def law_document(ds: xr.Dataset) -> Document:
         f"Starts: {a['n_starts']} fixed (seed {a['seed']}), {a['start_radius_min']:g}–{a['start_radius_max']:g} R "
         f"from the target, any bearing; horizon {a['horizon']:g} R/v; HALE vehicle (R = {a['loiter_radius_m']:.1f} m, "
         f"R/v = {a['time_scale_s']:.3f} s, umax = 1); RK4, dt = {a['dt']:.4f} R/v. Times in R/v; "
-        "quantiles count a failure as never; fail (‡x %): x % of the runs, of the time-optimal law, are not "
-        "step-converged (their settle time differs between dt / 8 and dt / 16 by more than a recording sample, "
-        "docs/theory.md §6.1) and are counted as failures.")
+        "quantiles count a failure as never; fail (‡x %): x % of the runs, of the time-optimal law, have no "
+        "step-converged outcome (their status or settle time differs between dt / 8 and dt / 16 by more than a "
+        "recording sample, docs/theory.md §6.1) and are left out of the times, the ratios and fail.")
     columns = ("observer", "noise", "law", "time-to-1 % median", "p90", "ratio mean", "ratio median", "ratio p90",
                "fail", "switches / (R/v)")
     rows = []
