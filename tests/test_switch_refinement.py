@@ -38,12 +38,19 @@ def _fake(pre, table):
     return run, calls
 
 
-def _policy(table):
+def _policy(table, start=None):
+    """The policy on made-up runs; ``start[i]``: the level run ``i`` comes out of the first flight with
+    (a run the step check re-ran for its stiffness)."""
     pre = simulate_mod.Prepared(SLIDING)
     n = len(table)
     met, status = np.full((n, engine.N_MET), np.nan), np.zeros(n, np.int8)
     run, calls = _fake(pre, table)
-    run(pre, np.arange(n), met, status)
+    for i in range(n):
+        p = pre
+        for _ in range((start or [0] * n)[i]):
+            p = p.halved()
+        run(p, np.array([i]), met, status)
+    calls.clear()
     simulate_mod.refine_discontinuous(pre, met, status, lambda p, ids: run(p, ids, met, status))
     return pre, met, status, calls
 
@@ -66,7 +73,18 @@ def test_the_policy_keeps_the_coarser_step_of_the_first_agreeing_pair_and_flags_
     np.testing.assert_allclose(met[[0, 1, 4, 5], J_SETTLE] / sample, [10.0, 25.0, 7.0, 10.0])
     assert math.isnan(met[2, J_SETTLE]) and math.isnan(met[3, J_SETTLE])
     # each level is flown only for the runs still disagreeing
-    assert calls[1:] == [(1, [0, 1, 2, 3, 4, 5]), (2, [1, 2, 4]), (3, [1, 2]), (4, [2])]
+    assert calls == [(1, [0, 1, 2, 3, 4, 5]), (2, [1, 2, 4]), (3, [1, 2]), (4, [2])]
+
+
+def test_a_run_the_step_check_took_to_the_cap_is_compared_once_more():
+    """A run re-run for its stiffness down to dt/16 is compared with dt/32 (kept at dt/16 if they
+    agree, flagged if not); one at dt/4 is refined as any other, down to dt/16."""
+    table = [[None] * 4 + [40.0, 40.3], [None] * 4 + [40.0, 45.0], [None, None, 12.0, 14.0, 14.2, None]]
+    pre, met, status, calls = _policy(table, start=[4, 4, 2])
+    levels = np.rint(np.log2(pre.dt / met[:, J_DT])).astype(int)
+    np.testing.assert_array_equal(levels, [4, 5, 3])
+    np.testing.assert_array_equal(status, [engine.CONVERGED, engine.NOT_STEP_CONVERGED, engine.CONVERGED])
+    assert calls == [(3, [2]), (5, [0, 1]), (4, [2])]
 
 
 def test_a_continuous_law_is_not_refined():

@@ -85,7 +85,8 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     within one recording sample (``run.stride · run.dt``) — the run keeps its result at the coarser
     step (so that the run at half the step it records, ``dt_used``, agrees with it); otherwise the
     run at half the step is compared with the run at a quarter, and so on, down to run.dt / 2**
-    :data:`MAX_REFINEMENTS`. A run whose two finest steps still disagree keeps the finest step's
+    :data:`MAX_REFINEMENTS` (a run the step check already re-ran down to that step: one halving
+    below its step). A run whose two finest steps still disagree keeps the finest step's
     metrics and gets the status ``not_step_converged`` (and no settle time). ``run(p, ids)``
     integrates the runs ``ids`` with the :class:`Prepared` ``p`` into ``met``, ``status`` and
     ``arrays`` (other per-run arrays, e.g. the recording) in place. Nothing happens for runs of
@@ -95,9 +96,12 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     j = engine.MET_FIELDS.index("settle_time")
     sample = pre.stride * pre.dt * (1 + 1e-9)
     level = _levels_of(pre, met)
-    pending = np.flatnonzero((status != engine.STEP_UNSTABLE) & (level < MAX_REFINEMENTS))
+    # the finest step per run: run.dt / 2**MAX_REFINEMENTS, or one halving below the step a run already
+    # used (re-run for its stiffness down to the cap): every run is compared at least once
+    cap = np.maximum(MAX_REFINEMENTS, level + 1)
+    pending = np.flatnonzero(status != engine.STEP_UNSTABLE)
     n_refined, n_flagged = pending.size, 0
-    flagged = np.flatnonzero((status != engine.STEP_UNSTABLE) & (level >= MAX_REFINEMENTS))
+    flagged = np.zeros(0, dtype=np.int64)
     while pending.size:
         nxt = []
         for L in np.unique(level[pending]):
@@ -115,9 +119,8 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
             level[ids[~same]] = L + 1
             nxt.append(ids[~same])
         pending = np.concatenate(nxt)
-        done = pending[level[pending] >= MAX_REFINEMENTS]
-        flagged = np.concatenate([flagged, done])
-        pending = pending[level[pending] < MAX_REFINEMENTS]
+        flagged = np.concatenate([flagged, pending[level[pending] >= cap[pending]]])
+        pending = pending[level[pending] < cap[pending]]
     flagged = flagged[status[flagged] != engine.STEP_UNSTABLE]
     status[flagged] = engine.NOT_STEP_CONVERGED
     met[flagged, j] = math.nan
@@ -126,8 +129,9 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     log.debug("%s%d run(s) of a discontinuous component refined over the step (down to dt / %d)", head, n_refined,
               2**MAX_REFINEMENTS)
     if n_flagged:
-        log.warning("%s%d of %d runs of a discontinuous component are not step-converged at dt / %d (status "
-                    "not_step_converged, no settle time)", head, n_flagged, status.size, 2**MAX_REFINEMENTS)
+        log.warning("%s%d of %d runs of a discontinuous component are not step-converged down to dt / %d (status "
+                    "not_step_converged, no settle time)", head, n_flagged, status.size,
+                    2 ** int(max(MAX_REFINEMENTS, level[flagged].max())))
 
 
 def _guarded(fn):
