@@ -1,4 +1,4 @@
-"""The settle times of the discontinuous components at dt, dt/2, ..., dt/2**K (issue #11).
+"""The settle times of the discontinuous components at dt, dt/2, ..., dt/2**K.
 
 Flies the runs of the two step-convergence figures that involve a switching component — the
 `loiter laws` time-optimal rows (δ = 0, 0.003, 0.01; its first starts, its quick horizon) and the
