@@ -65,16 +65,24 @@ def _levels(dt_used, dt):
     return np.rint(np.log2(dt / np.asarray(dt_used))).astype(int)
 
 
-def _against_half_of_used(run, dt, half_step):
+def _against_half_of_used(run, dt, half_step, fixed=False):
     """``run()`` -> (result, dt_used per run); then, per halving level ``L`` the runs came out with,
     the same call with every step halved ``L + 1`` times: ``[(a, b, runs at that level), ...]`` —
-    each run compared with the run at half the step it actually used (so a re-run is checked too)."""
+    each run compared with the run at half the step it actually used (so a re-run is checked too).
+    ``fixed``: the runs at half the step are flown at that step, without the refinement of
+    discontinuous components (the run the refinement compared a run with: its certificate)."""
     a, used = run()
     lev = _levels(used, dt)
     out = []
     for L in np.unique(lev):
-        with half_step(int(L) + 1):
-            b, _ = run()
+        refine = simulate_mod.MAX_REFINEMENTS
+        if fixed:
+            simulate_mod.MAX_REFINEMENTS = 0
+        try:
+            with half_step(int(L) + 1):
+                b, _ = run()
+        finally:
+            simulate_mod.MAX_REFINEMENTS = refine
         out.append((a, b, np.flatnonzero(lev == L)))
     return out
 
@@ -86,6 +94,17 @@ def _agree_runs(status_a, status_b, settle_a, settle_b, sample, label=""):
     np.testing.assert_array_equal(np.isnan(settle_a), np.isnan(settle_b), err_msg=label)
     ok = np.isfinite(settle_a)
     assert np.all(np.abs(settle_a[ok] - settle_b[ok]) <= sample * (1 + 1e-9)), (label, np.abs(settle_a - settle_b).max())
+
+
+def _agree_or_flagged(status_a, status_b, settle_a, settle_b, sample, label=""):
+    """:func:`_agree_runs` for the runs of a discontinuous component: every run either agrees (the
+    same status, settle times both NaN or within one recording sample) or is flagged
+    ``not_step_converged`` at one of the two steps (the engine's refinement found no two successive
+    steps that agree, down to its cap; docs/theory.md §6.1). Returns the flagged runs' mask."""
+    flagged = (status_a == engine.NOT_STEP_CONVERGED) | (status_b == engine.NOT_STEP_CONVERGED)
+    ok = ~flagged
+    _agree_runs(status_a[ok], status_b[ok], settle_a[ok], settle_b[ok], sample, label)
+    return flagged
 
 
 def _agree_datasets(a, b, label):
@@ -198,10 +217,11 @@ _STEP_CONVERGED_LAWS = [(lab, law) for lab, law in laws_mod.LAWS if law["law"] !
 _TIME_OPTIMAL = [(lab, law) for lab, law in laws_mod.LAWS if law["law"] == "time_optimal"]
 
 
-def _laws_agree(cells, n_starts, horizon, half_step, settle=True):
+def _laws_agree(cells, n_starts, horizon, half_step, settle=True, flagged_ok=False):
     """The `loiter laws` cells (its scenarios, starts and convergence test), every run against half
     the step it used: the same status, none ``step_unstable``, and (``settle``) the settle time
-    within one recording sample."""
+    within one recording sample; ``flagged_ok``: or the run is flagged ``not_step_converged``
+    (:func:`_agree_or_flagged`)."""
     x, y = laws_mod.starts(n_starts)
     j_dt = engine.MET_FIELDS.index("dt_used")
     for law in cells:
@@ -214,12 +234,16 @@ def _laws_agree(cells, n_starts, horizon, half_step, settle=True):
                     met, status = Batch(sc, x, y).run(early_stop=True, hold=2.0 * math.pi)
                     return (met, status), met[:, j_dt]
 
-                for (ma, sa), (mb, sb), idx in _against_half_of_used(run, dt, half_step):
+                for (ma, sa), (mb, sb), idx in _against_half_of_used(run, dt, half_step, fixed=flagged_ok):
                     label = f"{law} {obs} {sensor}"
-                    if settle:
+                    if flagged_ok:
+                        _agree_or_flagged(sa[idx], sb[idx], ma[idx, 0], mb[idx, 0], sc.run.stride * dt, label)
+                    elif settle:
                         _agree_runs(sa[idx], sb[idx], ma[idx, 0], mb[idx, 0], sc.run.stride * dt, label)
                     else:
-                        np.testing.assert_array_equal(sa[idx], sb[idx], err_msg=label)
+                        same = (sa[idx] == sb[idx]) | (sa[idx] == engine.NOT_STEP_CONVERGED) | (
+                            sb[idx] == engine.NOT_STEP_CONVERGED)
+                        assert np.all(same), (label, sa[idx], sb[idx])
                         assert not np.any(sa[idx] == engine.STEP_UNSTABLE), label
 
 
@@ -230,24 +254,24 @@ def test_laws_defaults_are_step_converged_with_few_starts(half_step):
 
 def test_laws_time_optimal_rows_status_is_step_converged(half_step):
     """The time-optimal rows (δ = 0, 0.003, 0.01) from 3 of the table's starts: at dt and at half the
-    step each run used, the same status and no run ``step_unstable``. The exact law states no
-    stiffness for its switches (a jump is not an eigenvalue) and so is never re-run for them; the
-    boundary layers state their slope (|x~|/δ across the singular arc) and are re-run until RK4
-    resolves it (measured: the δ = 0.003 rows down to dt/16, δ = 0.01 to dt/2–dt/8)."""
+    step each run used, the same status or the flag ``not_step_converged``, and no run
+    ``step_unstable``. The law declares itself discontinuous, so every run is refined over the step
+    (docs/theory.md §6.1); the boundary layers also state their slope (|x~|/δ across the singular
+    arc) and are re-run until RK4 resolves it (measured: the δ = 0.003 rows down to dt/16, δ = 0.01 to
+    dt/2–dt/8)."""
     _laws_agree([law for _, law in _TIME_OPTIMAL], 3, laws_mod.QUICK["horizon"], half_step, settle=False)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: the time-optimal loop arrives on the circle along Γ with a miss "
-                                       "the size of the 1 % band, so whether it stays — the settle time, up to a "
-                                       "revolution later — turns on differences far below the step's error "
-                                       "elsewhere. Flown per RK4 stage 49 of the 144 runs (6 starts x 24 cells) "
-                                       "disagree between dt and dt/2; with the command sampled and held "
-                                       "(time_optimal.rate) 18 at 20 Hz and 35 at 10 Hz: the sampled boundary "
-                                       "layers are unstable discrete loops (sample period x |x~|/δ >> 2) whose "
-                                       "chattering amplifies the step's error (docs/theory.md §6.1)")
 def test_laws_time_optimal_rows_settle_times_are_step_converged(half_step):
-    _laws_agree([law for _, law in _TIME_OPTIMAL], 6, laws_mod.QUICK["horizon"], half_step)
+    """The time-optimal rows from 6 of the table's starts (144 runs): every run agrees with the run at
+    half the step it used (status, settle time within one sample; flown at that step) or is flagged
+    ``not_step_converged``. Flown at fixed steps, without the refinement, 49 of the 144 disagree
+    between dt and dt/2 (benchmarks/switch_steps.py: the exact law's settle times do not converge as
+    the step falls, docs/theory.md §6.1). (The table flown at dt/2, refined, against the table at
+    dt: not asserted — the exact law's settle times have no step-converged value, and a run
+    accepted at one step can be refined on to a different plateau at the next.)"""
+    _laws_agree([law for _, law in _TIME_OPTIMAL], 6, laws_mod.QUICK["horizon"], half_step, flagged_ok=True)
 
 
 @pytest.mark.slow
@@ -307,19 +331,40 @@ def test_compare_quick_status_is_step_converged(half_step):
     assert not np.any(a["status"].values == engine.STEP_UNSTABLE)
 
 
+#: the compare suite's laws and observers that declare themselves discontinuous (the runs the
+#: refinement may flag)
+_SWITCHING_LAWS = ("sliding_mode", "time_optimal")
+_SWITCHING_OBSERVERS = ("differentiator",)
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: the statuses agree in all 560 runs, but 20 settle times differ "
-                                       "between dt and dt/2 by more than one sample (0.5 s), every one of them a run "
-                                       "of a discontinuous component: the range-only sliding mode law (14 runs), "
-                                       "the exact time-optimal law (4) and the super-twisting differentiator "
-                                       "under sliding_mode_bl (2); the smooth laws, the EKF's included, agree to "
-                                       "0.025 s (docs/theory.md §6.1)")
+@pytest.mark.xfail(strict=True, reason="measured on the refined engine, the 168 cells with a discontinuous "
+                                       "component flown at dt and at dt/2 (each refined): 2 runs of the exact "
+                                       "time-optimal law behind the moving-target observer (two scenarios with "
+                                       "the same relative motion) settle 119.7 s and 128.4 s, both unflagged: "
+                                       "a run accepted at one step is refined from the finer start to another "
+                                       "plateau (docs/theory.md §6.1)")
 def test_compare_quick_is_step_converged(half_step):
-    """`loiter compare --quick` (2 starts per cell of suites/compare.toml): status and settle time."""
+    """`loiter compare --quick` (2 starts per cell of suites/compare.toml): at dt and dt/2 every run
+    has the same status and its settle time within one recording sample (0.25 s), or is flagged
+    ``not_step_converged`` — and only the runs of a discontinuous law or observer are flagged.
+    (Flown at fixed steps, without the refinement: 20 settle times differed by more than 0.5 s,
+    all of a discontinuous component: the bang-bang sliding mode law 14, the exact time-optimal
+    law 4, the super-twisting differentiator under sliding_mode_bl 2; docs/theory.md §6.1.)"""
+    from loiter.analysis.compare_suite import _load, default_suite_path
+
     a, b = _compare_quick(half_step)
-    sample = 10 * 0.05
-    _agree_runs(a["status"].values.ravel(), b["status"].values.ravel(), a["settle_time"].values.ravel(),
-                b["settle_time"].values.ravel(), sample, "compare")
+    cells = _load(default_suite_path())[1]
+    sample = max(c.sc.run.stride * c.sc.run.dt for c in cells)  # 10 x 0.025 s: one recording sample
+    assert sample == pytest.approx(0.25)
+    flagged = _agree_or_flagged(a["status"].values.ravel(), b["status"].values.ravel(),
+                                a["settle_time"].values.ravel(), b["settle_time"].values.ravel(), sample, "compare")
+    switching = (np.isin(a["law"].values, _SWITCHING_LAWS) | np.isin(a["observer"].values, _SWITCHING_OBSERVERS))
+    switching = np.repeat(switching, a.sizes["run"])
+    assert not np.any(flagged & ~switching)
+    for ds in (a, b):  # a smooth law's run is never flagged or refined
+        st = ds["status"].values.ravel()
+        assert not np.any((st == engine.NOT_STEP_CONVERGED) & ~switching)
 
 
 def test_the_compare_suites_ekf_run_converges_at_every_step(half_step):
@@ -409,3 +454,56 @@ def test_the_papers_observer_error_grows_by_rk4s_truncation_error_only(name, hal
     assert 1e-12 < rise[0] < 1e-5, rise  # well above round-off, and small
     assert 16 / 1.5 < rise[0] / rise[1] < 16 * 1.5, rise  # the leading term is dt⁴ ...
     assert rise[2] < rise[1] / 16 * 1.5, rise  # ... and it keeps falling at least as fast
+
+
+# --- the measurements behind the refinement (docs/theory.md §6.1; benchmarks/switch_steps.py) -----
+
+def _fixed_steps(fly, levels, monkeypatch):
+    """``fly()`` -> (met, status) at dt / 2**k, k = 0..levels, the refinement switched off."""
+    monkeypatch.setattr(simulate_mod, "MAX_REFINEMENTS", 0)
+    orig = simulate_mod.Prepared.__init__
+    out = []
+    for k in range(levels + 1):
+        def init(self, *a, _k=k, **kw):
+            orig(self, *a, **kw)
+            for _ in range(_k):
+                self.__dict__.update(self.halved().__dict__)
+
+        monkeypatch.setattr(simulate_mod.Prepared, "__init__", init)
+        out.append(fly())
+    monkeypatch.setattr(simulate_mod.Prepared, "__init__", orig)
+    return out
+
+
+@pytest.mark.slow
+def test_switching_settle_times_over_the_step(monkeypatch):
+    """What the refinement rests on, at fixed steps dt .. dt/16. The bang-bang sliding-mode law
+    (compare suite, far start 1, the paper's observer α = 3) converges at first order: the settle
+    time's differences between successive steps are 4.3, 1.2, 0.6, 0.2 samples (halving), so two
+    successive steps agree within a sample from dt/4 on. The exact time-optimal law (law table,
+    state feedback, start 3 of 6) does not converge: 26, 1.1, 29 and 27 samples."""
+    from loiter.analysis.compare import _starts
+    from loiter.analysis.compare_suite import _load, default_suite_path
+
+    suite, cells, _ = _load(default_suite_path())
+    cell = next(c for c in cells if (c.scenario, c.law, c.observer) == ("far", "sliding_mode", "luenberger"))
+    entry = {s.name: s for s in suite.scenarios}["far"]
+    x, y, _ = _starts(suite, entry, 2)
+    sc = cell.sc
+    sample = sc.run.stride * sc.run.dt / sc.normalisation().time
+    res = _fixed_steps(lambda: Batch(sc, x[1:], y[1:], run_ids=[1]).run(early_stop=False, tol=suite.tolerance), 4,
+                       monkeypatch)
+    assert all(r[1][0] == engine.CONVERGED for r in res)
+    d = np.abs(np.diff([r[0][0, 0] for r in res])) / sample
+    np.testing.assert_allclose(d, [4.3, 1.2, 0.6, 0.2], atol=0.15)
+    assert d[0] > 1 and np.all(d[2:] <= 1) and np.all(d[1:] < d[:-1])
+
+    x, y = laws_mod.starts(6)
+    law = {"law": "time_optimal", "delta": 0.0}
+    sc = laws_mod._scenario(law, {"kind": "state_feedback"}, None, laws_mod.QUICK["horizon"], 0)
+    sample = sc.run.stride * sc.run.dt / sc.normalisation().time
+    res = _fixed_steps(lambda: Batch(sc, x[3:4], y[3:4], run_ids=[3]).run(early_stop=True, hold=2.0 * math.pi), 4,
+                       monkeypatch)
+    assert all(r[1][0] == engine.CONVERGED for r in res)
+    d = np.abs(np.diff([r[0][0, 0] for r in res])) / sample
+    np.testing.assert_allclose(d, [26.1, 1.1, 29.3, 26.7], atol=0.15)

@@ -63,7 +63,8 @@ class TimeOptimalLaw(LawBase):
         the law at every RK4 stage, where a switch falls where the step puts it. Neither makes the
         law's settle times step-converged (measured, docs/theory.md §6.1: the sampled boundary
         layers are unstable discrete loops; the exact law at 20 Hz never holds a 1 % band), so the
-        law table and the compare suite fly it per stage.
+        law table and the compare suite fly it per stage, with the engine's step refinement of
+        discontinuous components (:attr:`discontinuous`).
 
     Notes
     -----
@@ -74,6 +75,14 @@ class TimeOptimalLaw(LawBase):
     law: Literal["time_optimal"] = "time_optimal"
     delta: float = Field(0.0, ge=0.0, allow_inf_nan=False)
     rate: Frequency = Field(0.0, ge=0.0)
+
+    @property
+    def discontinuous(self) -> bool:
+        """Always: the exact law jumps on the switching curves, and its boundary layers (``delta >
+        0``) keep the jumps of the cut loci and the plain R arc inside the barrier; its runs' settle
+        times are refined over the step (:func:`loiter.simulate.refine_discontinuous`,
+        docs/theory.md §6.1)."""
+        return True
 
     @property
     def sample_period(self) -> float:
