@@ -20,6 +20,7 @@ import pytest
 from loiter import ConfigError, Scenario, simulate
 from loiter import guidance as gd
 from loiter import observers as obs
+from loiter.engine import layout
 from loiter.units import Normalisation
 
 R = 200.0
@@ -48,13 +49,24 @@ def mirrored(initial):
             "heading": [-h for h in initial["heading"]]}
 
 
-def assert_converged(ds, tol, settle):
+#: the status of a run of a discontinuous component (the bang-bang sliding-mode law, the super-twisting
+#: differentiator) whose settle time the engine's step refinement could not resolve to one recording
+#: sample down to dt / 16 (docs/theory.md §6.1): it flew the horizon; only its settle time is unknown
+NOT_STEP_CONVERGED = layout.NOT_STEP_CONVERGED
+
+
+def assert_converged(ds, tol, settle, step_flag_ok=False):
+    """Every run converged: within ``tol`` of the circle at the end and over the last revolutions,
+    settled by ``settle`` seconds. With ``step_flag_ok`` a run may instead be flagged
+    not_step_converged (its radius errors are still checked; it has no settle time)."""
     rad = ds.attrs["loiter_radius_m"]
     status = ds.status.values
-    assert np.all(status == 0), (status, ds.final_radius_error.values)
+    allowed = (0, NOT_STEP_CONVERGED) if step_flag_ok else (0,)
+    assert np.all(np.isin(status, allowed)), (status, ds.final_radius_error.values)
     assert np.all(np.abs(ds.final_radius_error.values) <= tol * rad), ds.final_radius_error.values
     assert np.all(ds.steady_max_abs_radius_error.values <= tol * rad), ds.steady_max_abs_radius_error.values
-    assert np.all(ds.settle_time.values <= settle), ds.settle_time.values
+    settled = status == 0
+    assert np.all(ds.settle_time.values[settled] <= settle), ds.settle_time.values
 
 
 # --- convergence on a fixed target --------------------------------------------------------------
@@ -71,18 +83,23 @@ def test_converges_with_ideal_information(law, direction):
 @pytest.mark.parametrize("direction", ["ccw", "cw"])
 @pytest.mark.parametrize("law", RANGE_ONLY)
 def test_range_only_laws_converge_with_the_differentiator(law, direction):
-    # range only, continuous exact range; measured: settle 23-198 s, steady error 0.2-0.4 m
-    # (tangent, PD-like), 1.7 m (sliding mode)
+    # range only, continuous exact range; measured at the fixed step 0.05 s: settle 23-198 s,
+    # steady error 0.2-0.4 m (tangent, PD-like), 1.7 m (sliding mode: its chattering, which halves
+    # with the step). The bang-bang law's settle times to 1 % converge at first order in the step
+    # (measured at dt .. dt/32 between successive steps: 2.5-31, 1.4-4.2, 1.0-1.5, 0.5-0.6,
+    # 0.3 s against the 0.5 s sample), so the refinement flags most of its runs; tangent and PD-like agree at dt
     ds = simulate(scenario(law, {"kind": "differentiator"}, direction=direction))
-    assert_converged(ds, tol=0.01, settle=250.0)
+    assert_converged(ds, tol=0.01, settle=250.0, step_flag_ok=law == "sliding_mode")
 
 
 @pytest.mark.parametrize("law", RANGE_ONLY)
 def test_range_only_laws_converge_with_the_paper_observer(law):
     # the paper's observer at alpha = 3 (its fastest local rate, docs/theory.md §3); measured settle
     # 47-188 s, steady error 1.6 m (sliding mode), < 0.01 m (tangent, PD-like)
+    # (the bang-bang law: the settle time of two far starts is not resolved to a sample at dt / 16,
+    # e.g. 127.0, 138.9, 143.1, 144.4 s at dt/4 .. dt/32: flagged, see above)
     ds = simulate(scenario(law, {"kind": "luenberger", "alpha": 3.0}, horizon=600.0))
-    assert_converged(ds, tol=0.01, settle=300.0)
+    assert_converged(ds, tol=0.01, settle=300.0, step_flag_ok=law == "sliding_mode")
 
 
 @pytest.mark.parametrize("law, mean_tol, max_tol", [
@@ -94,7 +111,9 @@ def test_range_only_laws_converge_with_the_paper_observer(law):
 def test_range_only_laws_on_a_noisy_10hz_range_sensor(law, direction, mean_tol, max_tol):
     ds = simulate(scenario(law, {"kind": "differentiator"}, direction=direction, sensor=NOISY))
     assert np.isfinite(ds.x.values).all() and np.isfinite(ds.zhat.values).all()
-    assert set(ds.status.values) <= {0, 1}  # converged or not, never diverged / non-finite
+    # converged or not (or, behind the discontinuous differentiator, a settle time not resolved
+    # over the step: docs/theory.md §6.1), never diverged / non-finite
+    assert set(ds.status.values) <= {0, 1, NOT_STEP_CONVERGED}
     assert np.all(ds.steady_mean_abs_radius_error.values <= mean_tol * R)
     assert np.all(ds.steady_max_abs_radius_error.values <= max_tol * R)
 

@@ -158,10 +158,15 @@ def test_quick_run_has_every_cell_and_finite_numbers(quick):
     flagged = ds.status.values == engine.NOT_STEP_CONVERGED
     np.testing.assert_allclose(failed, 1.0 - ok.mean(axis=1) - flagged.mean(axis=1))
     np.testing.assert_allclose(ds.summary_not_step_converged.values, flagged.mean(axis=1))
-    assert np.all(np.isfinite(ds.summary_settle_time_median.values[failed < 0.5]))
-    assert np.all(np.isinf(ds.summary_settle_time_median.values[failed > 0.5]))
-    assert np.all(np.isfinite(ds.summary_settle_time_p90.values[failed == 0]))
-    assert np.all(ds.summary_settle_time_p90.values >= ds.summary_settle_time_median.values)
+    # the settle-time quantiles are over the runs with a step-converged outcome (a cell whose runs
+    # are all flagged has none)
+    known = 1.0 - flagged.mean(axis=1)
+    some_known = known > 0
+    fail_known = np.where(some_known, failed / np.where(some_known, known, 1.0), np.nan)
+    assert np.all(np.isfinite(ds.summary_settle_time_median.values[some_known & (fail_known < 0.5)]))
+    assert np.all(np.isinf(ds.summary_settle_time_median.values[some_known & (fail_known > 0.5)]))
+    assert np.all(np.isfinite(ds.summary_settle_time_p90.values[some_known & (failed == 0)]))
+    assert np.all(ds.summary_settle_time_p90.values[some_known] >= ds.summary_settle_time_median.values[some_known])
     some = finished.any(axis=1)
     for f in ("steady_mean_error", "steady_max_error", "steady_worst_error", "u_rms_ratio", "saturated_fraction",
               "sign_changes_per_min"):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -46,7 +47,7 @@ def _true_range(ds, j):
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_replayed_ranges_give_the_engines_commands_to_round_off(case):
+def test_replayed_ranges_give_the_engines_commands_to_round_off(case, monkeypatch):
     """Fed the ranges of simulate()'s own flight at the sensor instants, the controller's observer
     and law reproduce the engine's estimate and command at those instants: between samples both
     integrate the same right-hand side with the same RK4 step on the same held sample (the observer
@@ -57,6 +58,9 @@ def test_replayed_ranges_give_the_engines_commands_to_round_off(case):
     (relative 2.2e-16; measured 2.8e-9 on tangent-moving_target-ca, against its engine difference of
     1.6e-9; the estimate likewise), and the bound is twice that where it exceeds 1e-9."""
     sc = _scenario(case)
+    # the engine at the controller's step: simulate() would otherwise refine the runs of a
+    # discontinuous component over the step (docs/theory.md §6.1), which an online controller cannot
+    monkeypatch.setattr(sys.modules["loiter.simulate"], "MAX_REFINEMENTS", 0)
     ds = simulate(sc)
     times = ds.time.values
 
