@@ -46,7 +46,9 @@ def _true_range(ds, j):
     return float(np.hypot(ds.x.values[0, j] - ds.target_x.values[0, j], ds.y.values[0, j] - ds.target_y.values[0, j]))
 
 
-@pytest.mark.parametrize("case", list(CASES))
+#: slow: the 12-state lift's case replays the flight three times (the one-ulp sensitivity)
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c == "tangent-moving_target-ca" else c
+                                  for c in CASES])
 def test_replayed_ranges_give_the_engines_commands_to_round_off(case, monkeypatch):
     """Fed the ranges of simulate()'s own flight at the sensor instants, the controller's observer
     and law reproduce the engine's estimate and command at those instants: between samples both

@@ -153,6 +153,7 @@ print("ok")
 """
 
 
+@pytest.mark.slow  # compiles the engine for a second state width
 def test_an_observer_with_35_states_flies_bitwise_like_the_one_it_embeds(tmp_path):
     """A 35-state observer (the paper's three states, then 32 that only integrate its estimate) is
     registered, and the generic and the fixed-kinds kernels compiled for its width (41) fly the

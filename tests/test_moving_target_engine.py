@@ -31,7 +31,8 @@ def final_state(ds):
 
 
 @pytest.mark.parametrize("model, weave", [("constant_velocity", 0.0), ("constant_velocity", 0.5),
-                                          ("constant_acceleration", 0.5)])
+                                          # slow: the 12-state lift's DOP853 reference at rtol 1e-12
+                                          pytest.param("constant_acceleration", 0.5, marks=pytest.mark.slow)])
 def test_engine_and_solve_ivp_agree_on_the_moving_target_observers(model, weave):
     """RK4 at dt = 1e-3 R/v and DOP853 (rtol 1e-12) on the same compiled right-hand side, over 4 R/v
     from two starts, the fast law flown relative to the estimated target. Without the weave the
