@@ -15,7 +15,7 @@ from .compare_runs import _AIRCRAFT_FIELDS, _RUN_FIELDS, TRACK_EVERY, _key
 
 SUMMARY_FIELDS = ("failed", "flown", "settle_time_median", "capture_failed", "capture_time_median",
                   "steady_mean_error", "steady_max_error", "steady_worst_error", "u_rms_ratio",
-                  "saturated_fraction", "sign_changes_per_min")
+                  "saturated_fraction", "sign_changes_per_min", "not_step_converged")
 
 
 def _quantile_inf(values: np.ndarray, q: float) -> float:
@@ -32,7 +32,11 @@ def _quantile_inf(values: np.ndarray, q: float) -> float:
 def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
     st = runs["status"]
     ok = st == engine.CONVERGED
-    flown = (st == engine.CONVERGED) | (st == engine.NOT_CONVERGED)
+    # a Dubins run of a discontinuous component flagged not_step_converged (docs/theory.md §6.1)
+    # flew to the end but has no step-converged outcome: neither converged nor failed, left out of
+    # the settle-time median (as in the kinematic comparison)
+    known = st != engine.NOT_STEP_CONVERGED
+    flown = (st == engine.CONVERGED) | (st == engine.NOT_CONVERGED) | ~known
     cap = np.isfinite(runs["capture_time"])
 
     def over(name, fn):
@@ -40,15 +44,17 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
         v = v[np.isfinite(v)]
         return float(fn(v)) if v.size else math.nan
 
-    return {"failed": float(1 - ok.mean()), "flown": float(flown.mean()),
-            "settle_time_median": _quantile_inf(np.where(ok, runs["settle_time"], np.inf), 0.5),
+    settle = np.where(ok, runs["settle_time"], np.inf)[known]
+    return {"failed": float(np.mean(~ok & known)), "flown": float(flown.mean()),
+            "settle_time_median": _quantile_inf(settle, 0.5) if settle.size else math.nan,
             "capture_failed": float(1 - cap.mean()),
             "capture_time_median": _quantile_inf(np.where(cap, runs["capture_time"], np.inf), 0.5),
             "steady_mean_error": over("steady_mean_error", np.median),
             "steady_max_error": over("steady_max_error", np.median),
             "steady_worst_error": over("steady_max_error", np.max),
             "u_rms_ratio": over("u_rms_ratio", np.mean), "saturated_fraction": over("saturated_fraction", np.mean),
-            "sign_changes_per_min": over("sign_changes_per_min", np.mean)}
+            "sign_changes_per_min": over("sign_changes_per_min", np.mean),
+            "not_step_converged": float(np.mean(~known))}
 
 
 _ATTRS = {

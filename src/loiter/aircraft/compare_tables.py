@@ -55,6 +55,7 @@ def render_markdown(ds: xr.Dataset) -> str:
             s = {f: ds[f"summary_{f}"].values[k] for f in SUMMARY_FIELDS}
             d, j = 0, 1
             fail_d, fail_j = (_fmt(s["failed"][m], "frac") + ("" if s["flown"][m] == 1 else f" (†{1 - s['flown'][m]:.2f})")
+                              + ("" if not s["not_step_converged"][m] > 0 else f" (‡{s['not_step_converged'][m]:.2f})")
                               for m in (d, j))
             row = [str(ds.law.values[k]), str(ds.observer.values[k]),
                    fail_d, _fmt(s["settle_time_median"][d], "s"),
@@ -69,7 +70,9 @@ def render_markdown(ds: xr.Dataset) -> str:
         lines.append("")
     lines.append("(†x): a fraction x of the runs did not fly to the end: diverged, non-finite, lost its altitude "
                  "(the aircraft) or left RK4's stability region even at dt/16 (the Dubins model's step check); "
-                 "counted in fail, left out of the errors.")
+                 "counted in fail, left out of the errors. (‡x): a fraction x of the Dubins runs of a discontinuous law "
+                 "or observer whose settle time the engine's step refinement does not resolve to a recording sample "
+                 "down to dt/16 (docs/theory.md §6.1): neither converged nor failed, left out of t50.")
     return "\n".join(lines)
 
 
