@@ -254,7 +254,14 @@ CHILD = textwrap.dedent("""
     s_want = float(np.exp(2.0 * (0.5 * np.log(2.25) + 0.01 * rng.normal(np.uint64(7), np.int64(1), np.int64(4),
                                                                          rng.NOISE_A, rng.NOISE_B))))
     g_rec, g_met, g_status = np.full_like(rec, np.nan), np.full_like(met, np.nan), np.zeros_like(status)
-    kernel(gpre.args(gpre.y0, np.arange(n, dtype=np.int64)), g_rec, g_met, g_status)
+    g_kernel = engine.kernel_for(gpre.tk, gpre.ek, gpre.lk, gpre.width, gpre.wk)  # keyed on the toy wind's kind
+    g_args = gpre.args(gpre.y0, np.arange(n, dtype=np.int64))
+    try:
+        kernel(g_args, g_rec, g_met, g_status)  # the still-air kernel refuses the toy wind's runs
+        refused = ""
+    except ValueError as exc:
+        refused = str(exc)
+    g_kernel(g_args, g_rec, g_met, g_status)
     try:
         guidance.register(guidance.LawKind(79, "toy_late", "estimate", T.toy_control, ("z2",)))
         again = "accepted"
@@ -271,7 +278,8 @@ CHILD = textwrap.dedent("""
              g_theta_half=gf_half.theta.values, g_zhat_half=gf_half.zhat.values, g_fixed=g_rec,
              g_fixed_status=g_status, g_wind=gpre.wind[0],
              R=float(ds.attrs["loiter_radius_m"]), T=float(ds.attrs["time_scale_s"]))
-    print(json.dumps({{"again": again, "sensor_kind": float(sp[1]), "s_got": float(s_got), "s_want": s_want,
+    print(json.dumps({{"again": again, "refused": refused, "g_kernel_distinct": g_kernel is not kernel,
+                      "sensor_kind": float(sp[1]), "s_got": float(s_got), "s_want": s_want,
                       "log_vs_squared": float(np.max(np.abs(logr.x.values - sq.x.values))),
                       "log_finite": bool(np.all(np.isfinite(logr.x.values)))}}))
 """)
@@ -394,9 +402,13 @@ def test_the_toy_measurement_model_is_flown_as_registered(flown):
 
 
 def test_the_fixed_kinds_kernel_gives_simulates_numbers_bitwise(flown):
-    """Still air and the toy wind: the kernel compiled for the toy kinds records simulate()'s numbers."""
-    d, _ = flown
+    """Still air and the toy wind: the kernel compiled for the toy kinds records simulate()'s numbers.
+    The toy wind's runs get a kernel of their own wind kind; the still-air one refuses them."""
+    d, msg = flown
     from loiter.engine import layout
+
+    assert msg["g_kernel_distinct"], msg
+    assert "component kinds" in msg["refused"], msg
 
     for tag in ("", "g_"):
         rec = d[tag + "fixed"]

@@ -46,7 +46,7 @@ def fakes(monkeypatch):
     ready: set = set()
     started: list = []
     monkeypatch.setattr(engine, "generic_kernel", lambda width: generic)
-    monkeypatch.setattr(engine, "kernel_for", lambda tk, ek, lk, width=None: fixed)
+    monkeypatch.setattr(engine, "kernel_for", lambda tk, ek, lk, width=None, wk=None: fixed)
     monkeypatch.setattr(_kernels, "is_ready", lambda d, args: id(d) in ready)
     monkeypatch.setattr(_kernels, "compile_in_background", lambda *a: started.append(a[:3]))
     monkeypatch.setattr(_kernels, "_record", lambda name, cpu_s: None)

@@ -93,13 +93,15 @@ def lane_loop_cached() -> bool:
 
 
 def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: bool | None = None,
-           width: int | None = None):
-    """The kernel for a batch of kinds ``(tk, ek, lk)``, state ``width`` (default: the built-in
-    observers') and ``work`` trajectory-steps, to be called with ``args`` (the full argument tuple:
-    the packed :class:`loiter.engine.RunArgs` and the outputs); see the module's policy."""
+           width: int | None = None, wk: int | None = None):
+    """The kernel for a batch of kinds ``(tk, ek, lk)`` and wind field ``wk`` (default: the steady
+    wind), state ``width`` (default: the built-in observers') and ``work`` trajectory-steps, to
+    be called with ``args`` (the full argument tuple: the packed :class:`loiter.engine.RunArgs` and
+    the outputs); see the module's policy. The fixed-kinds kernel, its disk-cache check and its
+    background compile are keyed on all four kinds."""
     from . import engine
 
-    fixed = engine.kernel_for(tk, ek, lk, width)
+    fixed = engine.kernel_for(tk, ek, lk, width, wk)
     generic = engine.generic_kernel(engine.kernels.DEFAULT_WIDTH if width is None else width)
     generic_ready = is_ready(generic, args)
     warm = generic_ready or lane_loop_cached()
@@ -110,7 +112,7 @@ def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: boo
         # loop cached); once the lane loop is cached, the generic kernel serves every kind cheaply
         fixed_kinds = work >= COMPILE_NOW_WORK or not warm
         if not fixed_kinds:
-            compile_in_background(tk, ek, lk, args, width)
+            compile_in_background(tk, ek, lk, args, width, wk)
     if fixed_kinds:
         kernel, name = fixed, ("fixed_kinds" if warm else "fixed_kinds_cold")
     else:
@@ -269,13 +271,16 @@ def background_enabled() -> bool:
     return os.environ.get("LOITER_BACKGROUND_COMPILE", "1").strip().lower() not in ("0", "false", "no", "off")
 
 
-def compile_in_background(tk: int, ek: int, lk: int, args: tuple, width: int | None = None):
-    """Start a detached, low-priority process that compiles the fixed-kinds kernel for ``args``'
-    types into the disk cache — once per kinds and process, and only while no other runs (a lock
-    file in the cache folder holds its pid). Returns the process, or None when none was started."""
+def compile_in_background(tk: int, ek: int, lk: int, args: tuple, width: int | None = None,
+                          wk: int | None = None):
+    """Start a detached, low-priority process that compiles the fixed-kinds kernel (kinds ``tk, ek,
+    lk``, wind field ``wk``) for ``args``' types into the disk cache — once per kinds and process,
+    and only while no other runs (a lock file in the cache folder holds its pid). Returns the
+    process, or None when none was started."""
     from .engine.kernels import DEFAULT_WIDTH
+    from .wind import STEADY
 
-    key = (int(tk), int(ek), int(lk), DEFAULT_WIDTH if width is None else int(width))
+    key = (int(tk), int(ek), int(lk), DEFAULT_WIDTH if width is None else int(width), STEADY if wk is None else int(wk))
     if not background_enabled() or key in _BACKGROUND:
         return None
     from . import engine
@@ -305,8 +310,8 @@ def compile_in_background(tk: int, ek: int, lk: int, args: tuple, width: int | N
 
 
 def _main(argv: list[str]) -> int:
-    """``python -m loiter._kernels LOCK TK EK LK WIDTH SIG``: compile into the disk cache, then remove LOCK."""
-    lock, tk, ek, lk, width, payload = argv
+    """``python -m loiter._kernels LOCK TK EK LK WIDTH WK SIG``: compile into the disk cache, then remove LOCK."""
+    lock, tk, ek, lk, width, wk, payload = argv
     try:
         os.nice(10)
     except OSError:
@@ -316,7 +321,7 @@ def _main(argv: list[str]) -> int:
 
         sig = pickle.loads(base64.b64decode(payload))
         c0 = time.process_time()
-        engine.kernel_for(int(tk), int(ek), int(lk), int(width)).compile(sig)
+        engine.kernel_for(int(tk), int(ek), int(lk), int(width), int(wk)).compile(sig)
         _record("fixed_kinds", time.process_time() - c0)
     finally:
         try:

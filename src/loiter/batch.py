@@ -19,7 +19,7 @@ from .scenario import Scenario
 from .simulate import Prepared, check_memory, rerun_step_unstable
 
 _ROWS = ("veh", "tp", "wind", "sp", "ep", "lp")
-_FIXED = ("tk", "ek", "lk", "tick", "n_steps", "dt", "sigma")
+_FIXED = ("tk", "wk", "ek", "lk", "tick", "n_steps", "dt", "sigma")
 
 
 def _get(d: dict, path: str):
@@ -151,9 +151,10 @@ class Batch:
             args = (p.args(y0[sub], self.run_ids[ids[sub]], sel, stride=p.n_steps + 1, early_stop=early_stop,
                            **{k: v for k, v in over.items() if v is not None}), rec, m, st)
             if kernel is None:  # the policy: loiter._kernels
-                kernel = _kernels.choose(pre.tk, pre.ek, pre.lk, n * pre.n_steps, args, fixed_kinds, width=pre.width)
-                self.last_kernel = "fixed_kinds" if kernel is engine.kernel_for(pre.tk, pre.ek, pre.lk, pre.width) \
-                    else "generic"
+                kernel = _kernels.choose(pre.tk, pre.ek, pre.lk, n * pre.n_steps, args, fixed_kinds, width=pre.width,
+                                         wk=pre.wk)
+                fixed = engine.kernel_for(pre.tk, pre.ek, pre.lk, pre.width, pre.wk)
+                self.last_kernel = "fixed_kinds" if kernel is fixed else "generic"
             kernel(*args)
             met[sub], status[sub] = m, st
 

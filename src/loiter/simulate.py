@@ -17,6 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from . import _kernels, engine, metrics, observers
+from . import wind as wind_model
 from .dynamics import rotate
 from .errors import ConfigError
 from .guidance import CustomLaw
@@ -81,7 +82,7 @@ def _custom_engine(law: CustomLaw, pre: "Prepared"):
     :func:`_explain_custom_failures`)."""
     import numba
 
-    key = (id(law.fn), pre.tk, pre.ek)
+    key = (id(law.fn), pre.tk, pre.ek, pre.wk)
     if key not in _KERNELS:
         fn = law.fn
         if not isinstance(fn, numba.core.registry.CPUDispatcher):
@@ -97,7 +98,8 @@ def _custom_engine(law: CustomLaw, pre: "Prepared"):
             sigs = [s for s in fn.nopython_signatures if s.args == f64] or fn.nopython_signatures
             if sigs:
                 check_numba_return_type(sigs[0].return_type, law.label)
-            kernel, deriv = engine.custom_kernel(_guarded(fn), pre.tk, pre.ek, compiled=True, width=pre.width)
+            kernel, deriv = engine.custom_kernel(_guarded(fn), pre.tk, pre.ek, compiled=True, width=pre.width,
+                                                 wk=pre.wk)
             try:
                 deriv(0.0, pre.y0[0].copy(), np.empty(pre.width), 0.0, True, 0.0, 0.0, pre.veh[0], pre.tk,
                       pre.tp[0], pre.wind[0], pre.ek, pre.ep[0], pre.lk, pre.lp[0], (0.0,) * pre.width)
@@ -108,7 +110,8 @@ def _custom_engine(law: CustomLaw, pre: "Prepared"):
             warnings.warn(f"guidance law {law.label!r} could not be compiled by numba "
                           f"({type(reason).__name__}: {first[0] if first else ''}); running it in the "
                           "interpreter (same results, much slower)", stacklevel=3)
-            kernel, deriv = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False, width=pre.width)
+            kernel, deriv = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False, width=pre.width,
+                                                 wk=pre.wk)
         _KERNELS[key] = (law, kernel, deriv, compiled)  # the law keeps its function (and so its id) alive
     return _KERNELS[key][1:3]
 
@@ -120,10 +123,10 @@ def _explain_custom_failures(pre: Prepared, status: np.ndarray, met: np.ndarray)
     non-finite without an exception keeps its status."""
     law = pre.guidance
     bad = np.flatnonzero(status == engine.NON_FINITE)
-    if not isinstance(law, CustomLaw) or not bad.size or not _KERNELS[(id(law.fn), pre.tk, pre.ek)][3]:
+    if not isinstance(law, CustomLaw) or not bad.size or not _KERNELS[(id(law.fn), pre.tk, pre.ek, pre.wk)][3]:
         return
     i = int(bad[0])
-    kernel = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False, width=pre.width)[0]
+    kernel = engine.custom_kernel(law.interpreted(), pre.tk, pre.ek, compiled=False, width=pre.width, wk=pre.wk)[0]
     p = pre
     t_end = met[i, engine.MET_FIELDS.index("t_end")]
     if np.isfinite(t_end):  # fly only up to where the run went non-finite (the interpreter is slow)
@@ -210,6 +213,8 @@ class Prepared:
         self.tk, tp = sc.target.pack(norm)
         self.tp = tp[None, :]
         self.wind = sc.wind.pack(norm)[None, :]
+        #: the wind field's kind (the engine takes it as a constant of the batch, like tk, ek, lk)
+        self.wk = int(self.wind[0, wind_model.I_KIND])
         self.sp = sc.sensor.pack(norm)[None, :]
         self.ek, ep = sc.observer.pack(norm)
         if observers.n_states(self.ek) != sc.observer.n_states:
@@ -243,9 +248,9 @@ class Prepared:
         ``y0`` and global ids ``run_ids``: this prepared scenario's parameter rows (or ``rows``, by
         name: per-run rows of a sweep) and fields; ``fields`` overrides any of them by name
         (``tol=``, ``hold=``, ``stride=``, ``early_stop=``)."""
-        base = dict(y0=y0, run_ids=run_ids, seed=self.seed, veh=self.veh, tk=self.tk, tp=self.tp, wind=self.wind,
-                    sp=self.sp, ek=self.ek, ep=self.ep, lk=self.lk, lp=self.lp, sigma=self.sigma, dt=self.dt,
-                    n_steps=self.n_steps, tick=self.tick, stride=self.stride, tol=self.tol, hold=self.hold,
+        base = dict(y0=y0, run_ids=run_ids, seed=self.seed, veh=self.veh, tk=self.tk, tp=self.tp, wk=self.wk,
+                    wind=self.wind, sp=self.sp, ek=self.ek, ep=self.ep, lk=self.lk, lp=self.lp, sigma=self.sigma,
+                    dt=self.dt, n_steps=self.n_steps, tick=self.tick, stride=self.stride, tol=self.tol, hold=self.hold,
                     window_start=self.window_start, div_radius=float(self.scenario.run.divergence_radius),
                     early_stop=False)
         base.update(rows or {})
@@ -340,7 +345,8 @@ def simulate(scenario: Scenario | None = None, *, guidance=None, integrator: str
         kernel, deriv = _custom_engine(pre.guidance, pre)
     elif integrator == "rk4":  # the kernel policy: loiter._kernels
         kernel, deriv = _kernels.choose(pre.tk, pre.ek, pre.lk, n * pre.n_steps,
-                                        (pre.args(pre.y0, run_ids), rec, met, status), width=pre.width), None
+                                        (pre.args(pre.y0, run_ids), rec, met, status), width=pre.width,
+                                        wk=pre.wk), None
     else:
         kernel, deriv = None, None
     if integrator == "rk4":

@@ -3,8 +3,8 @@ user's guidance law.
 
 * :func:`run_batch` — one compilation serves every combination of kinds (it dispatches on them at
   run time);
-* :func:`kernel_for` — the same source compiled with the kinds as constants: the dispatch
-  disappears and the loop over lanes vectorises (SIMD across runs) wherever the components are free
+* :func:`kernel_for` — the same source compiled with the kinds (target, wind field, observer,
+  law) as constants: the dispatch disappears and the loop over lanes vectorises (SIMD across runs) wherever the components are free
   of library calls; cached on disk per combination;
 * :func:`custom_kernel` — the same source with :func:`loiter.guidance.custom.custom_law` bound to a
   user's function: every compiled function on the path from the kernel to the placeholder is
@@ -24,6 +24,7 @@ from numba import prange
 
 from .._jit import jit
 from ..guidance.custom import CUSTOM, custom_law
+from ..wind import STEADY
 from .lanes import run_group, workspace
 from .layout import GROUP_MAX, LANES, SHARED_OBSERVER_STATES, state_width
 from .rhs import derivative
@@ -56,7 +57,7 @@ def _compile_generic(WIDTH: int):
         for g in prange(-(-n // size)):
             r0 = g * size
             r1 = min(n, r0 + size)
-            run_group(workspace(r0, r1, a, ZEROS), r0, r1, a, ZEROS, a.tk, a.ek, a.lk, rec, met, status)
+            run_group(workspace(r0, r1, a, ZEROS), r0, r1, a, ZEROS, a.tk, a.wk, a.ek, a.lk, rec, met, status)
 
     return jit(hot=False, parallel=True)(run_batch)
 
@@ -85,51 +86,60 @@ DEFAULT_WIDTH = state_width(SHARED_OBSERVER_STATES)
 FIXED_KINDS_MIN_WORK = 5e7
 
 
-def kernel(tk: int, ek: int, lk: int, work: float, fixed_kinds: bool | None = None, width: int | None = None):
-    """The RK4 kernel for runs of these kinds and state ``width`` (default: the built-in observers'):
-    :func:`kernel_for` the kinds when the job is large (``work`` trajectory-steps ≥
-    :data:`FIXED_KINDS_MIN_WORK`) or ``fixed_kinds`` is true, else the generic kernel
-    (:data:`run_batch` for the default width). Both give the same numbers."""
+def kernel(tk: int, ek: int, lk: int, work: float, fixed_kinds: bool | None = None, width: int | None = None,
+           wk: int | None = None):
+    """The RK4 kernel for runs of these kinds (target ``tk``, observer ``ek``, law ``lk``, wind field
+    ``wk``) and state ``width`` (default: the built-in observers'): :func:`kernel_for` the kinds when
+    the job is large (``work`` trajectory-steps ≥ :data:`FIXED_KINDS_MIN_WORK`) or ``fixed_kinds``
+    is true, else the generic kernel (:data:`run_batch` for the default width). Both give the same
+    numbers."""
     if fixed_kinds is None:
         fixed_kinds = work >= FIXED_KINDS_MIN_WORK
     width = DEFAULT_WIDTH if width is None else int(width)
-    return kernel_for(tk, ek, lk, width) if fixed_kinds else generic_kernel(width)
+    return kernel_for(tk, ek, lk, width, wk) if fixed_kinds else generic_kernel(width)
 
 
-def kernel_for(tk: int, ek: int, lk: int, width: int | None = None):
-    """:func:`run_batch` compiled for these component kinds (same source, same arguments).
+def kernel_for(tk: int, ek: int, lk: int, width: int | None = None, wk: int | None = None):
+    """:func:`run_batch` compiled for these component kinds — target ``tk``, observer ``ek``, law
+    ``lk`` and wind field ``wk`` (:class:`.layout.RunArgs`; default the steady wind) — and state
+    ``width`` (default: the built-in observers'; same source, same arguments; runs of other kinds or width are refused with a
+    ``ValueError``).
 
     With the kinds known at compile time the dispatch on them disappears and the loop over lanes
     vectorises (SIMD across runs) wherever the components are free of library calls — the paper's
     loop runs several times faster this way. Each combination is compiled once and cached on disk;
     :func:`run_batch` itself serves every combination from one compilation.
     """
-    key = (int(tk), int(ek), int(lk), DEFAULT_WIDTH if width is None else int(width))
+    key = (int(tk), int(ek), int(lk), DEFAULT_WIDTH if width is None else int(width),
+           STEADY if wk is None else int(wk))
     if key not in _FIXED_KINDS:
         _FIXED_KINDS[key] = _compile_fixed(*key)
     return _FIXED_KINDS[key]
 
 
-def _compile_fixed(TK, EK, LK, WIDTH, namespace: dict | None = None):
+def _compile_fixed(TK, EK, LK, WIDTH, WK, namespace: dict | None = None):
     """:func:`run_batch` compiled with the kinds and the state width as constants; ``namespace``
     rebinds the functions it calls (a user's law: not cached)."""
     ZEROS = (0.0,) * WIDTH
 
-    # a closure: numba freezes TK, EK, LK, ZEROS as constants (and keys its disk cache on them). The
-    # kinds go to run_group as int64 values, not literals: run_group is then the generic kernel's own
-    # compilation (no second typing of the whole loop for literal kinds, ~3x less compile time), and
-    # LLVM, which inlines it, still sees the constants and folds the dispatch on the kinds
+    # a closure: numba freezes TK, WK, EK, LK, ZEROS as constants (and keys its disk cache on them).
+    # The kinds go to run_group as int64 values, not literals: run_group is then the generic kernel's
+    # own compilation (no second typing of the whole loop for literal kinds, ~3x less compile time),
+    # and LLVM, which inlines it, still sees the constants and folds the dispatch on the kinds
     # (bitwise the same numbers, tests/test_lanes.py)
     def run_batch_fixed(a, rec, met, status):
         if a.y0.shape[1] != len(ZEROS):
             raise ValueError("RunArgs.y0 does not have the kernel's state width")
+        if a.tk != TK or a.wk != WK or a.ek != EK or a.lk != LK:
+            raise ValueError("RunArgs: its component kinds (tk, wk, ek, lk) are not the ones this kernel was "
+                             "compiled for (kernel_for)")
         n = a.y0.shape[0]
         size = group_size(n)
         for g in prange(-(-n // size)):
             r0 = g * size
             r1 = min(n, r0 + size)
-            run_group(workspace(r0, r1, a, ZEROS), r0, r1, a, ZEROS, np.int64(TK), np.int64(EK), np.int64(LK), rec,
-                      met, status)
+            run_group(workspace(r0, r1, a, ZEROS), r0, r1, a, ZEROS, np.int64(TK), np.int64(WK), np.int64(EK),
+                      np.int64(LK), rec, met, status)
 
     if namespace is None:
         return jit(hot=False, parallel=True)(run_batch_fixed)
@@ -214,9 +224,10 @@ def rebind(root, placeholder, replacement, compiled: bool = True):
     return visit(root)
 
 
-def custom_kernel(law_fn, tk: int, ek: int, compiled: bool = True, width: int | None = None):
+def custom_kernel(law_fn, tk: int, ek: int, compiled: bool = True, width: int | None = None,
+                  wk: int | None = None):
     """``(run_batch, derivative)`` with :func:`loiter.guidance.custom.custom_law` bound to ``law_fn``,
-    for targets of kind ``tk`` and observers of kind ``ek``.
+    for targets of kind ``tk``, observers of kind ``ek`` and wind fields of kind ``wk``.
 
     The same source as the cached kernels, recompiled with the user's function in place of the
     placeholder and the kinds fixed (as :func:`kernel_for`: the law is inlined and the lanes
@@ -228,5 +239,6 @@ def custom_kernel(law_fn, tk: int, ek: int, compiled: bool = True, width: int | 
         raise RuntimeError("the custom-law placeholder is not on the engine's call path")
     width = DEFAULT_WIDTH if width is None else int(width)
     if compiled:
-        return _compile_fixed(int(tk), int(ek), CUSTOM, width, {"run_group": group}), deriv
+        return _compile_fixed(int(tk), int(ek), CUSTOM, width, STEADY if wk is None else int(wk),
+                              {"run_group": group}), deriv
     return _rebound(generic_kernel(width), {"run_group": group, "prange": range}, False), deriv

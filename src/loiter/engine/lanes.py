@@ -134,7 +134,7 @@ def _hold_covariance(l, W, width, ek, w, h):
 
 
 @jit
-def stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2):
+def stage1(l, W, a, zeros, tk, wk, ek, lk, lo2, hi2, div2):
     """Stage 1 of lane ``l``'s step: ``k1`` at the step's start, and the per-step metrics (branch-free)."""
     width = len(zeros)
     dt = a.dt
@@ -148,7 +148,7 @@ def stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2):
     # (every round(period / dt) steps, counted in steps: dt / 2 samples at the same instants)
     held = sampled(lk, lp)
     fresh = held and step >= W[at(R_NEXT_G, l)]
-    k1, u, xt, yt, rho2, lam, u_law = rhs_held(t, y, s_held, cont, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp,
+    k1, u, xt, yt, rho2, lam, u_law = rhs_held(t, y, s_held, cont, gx, gy, veh, tk, tp, wk, wind, ek, ep, lk, lp,
                                                W[at(R_UHELD, l)], fresh)
     if fresh:
         W[at(R_UHELD, l)] = u_law
@@ -190,7 +190,7 @@ def stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2):
 
 
 @jit
-def stage(l, W, a, zeros, block_k, t_offset, c, tk, ek, lk):
+def stage(l, W, a, zeros, block_k, t_offset, c, tk, wk, ek, lk):
     """Stage 2 or 3: ``k`` at ``t + t_offset`` (from the stage state) into the block ``block_k``; the
     next stage state ``y + c k``. The measurement and the gust are held over the step."""
     width = len(zeros)
@@ -199,7 +199,7 @@ def stage(l, W, a, zeros, block_k, t_offset, c, tk, ek, lk):
     t = W[at(R_STEP, l)] * a.dt
     s_held, cont, gx, gy = _held(W, l)
     k = rhs_held(t + t_offset, load(W, at(state_row(B_YS, width), l), LANES, ns, zeros), s_held, cont, gx, gy, veh,
-                 tk, tp, wind, ek, ep, lk, lp, W[at(R_UHELD, l)], False)[0]
+                 tk, tp, wk, wind, ek, ep, lk, lp, W[at(R_UHELD, l)], False)[0]
     store(W, at(state_row(block_k, width), l), LANES, k, ns)
     store(W, at(state_row(B_YS, width), l), LANES,
           axpy(load(W, at(state_row(B_YOLD, width), l), LANES, ns, zeros), c, k, ns), ns)
@@ -207,7 +207,7 @@ def stage(l, W, a, zeros, block_k, t_offset, c, tk, ek, lk):
 
 
 @jit
-def stage4(l, W, a, zeros, tk, ek, lk):
+def stage4(l, W, a, zeros, tk, wk, ek, lk):
     """Stage 4: ``k4``, the RK4 sum into the state, the heading renormalised, the lane's code and
     whether it needs attention (a recording, a clock tick, a finished run)."""
     width = len(zeros)
@@ -217,7 +217,7 @@ def stage4(l, W, a, zeros, tk, ek, lk):
     step = W[at(R_STEP, l)]
     s_held, cont, gx, gy = _held(W, l)
     k4 = rhs_held((step * dt) + dt, load(W, at(state_row(B_YS, width), l), LANES, ns, zeros), s_held, cont, gx, gy,
-                  veh, tk, tp, wind, ek, ep, lk, lp, W[at(R_UHELD, l)], False)[0]
+                  veh, tk, tp, wk, wind, ek, ep, lk, lp, W[at(R_UHELD, l)], False)[0]
     yn = rk4_sum(load(W, at(state_row(B_YOLD, width), l), LANES, ns, zeros), dt / 6.0,
                  load(W, at(state_row(B_K1, width), l), LANES, ns, zeros), load(W, at(state_row(B_K2, width), l), LANES, ns, zeros),
                  load(W, at(state_row(B_K3, width), l), LANES, ns, zeros), k4, ns)
@@ -386,10 +386,11 @@ def workspace(r0, r1, a, zeros):
 
 
 @jit
-def run_group(W, r0, r1, a, zeros, tk, ek, lk, rec, met, status):
+def run_group(W, r0, r1, a, zeros, tk, wk, ek, lk, rec, met, status):
     """Integrate runs ``r0 .. r1-1`` of ``a`` (:class:`.layout.RunArgs`) in the lanes of one thread,
-    workspace ``W``, for the component kinds ``tk, ek, lk``. ``zeros``: a tuple whose length (part of
-    its type, so a compile-time constant) is the state width (see :mod:`.kernels`)."""
+    workspace ``W``, for the component kinds ``tk, wk, ek, lk`` (target, wind field, observer, law).
+    ``zeros``: a tuple whose length (part of its type, so a compile-time constant) is the state
+    width (see :mod:`.kernels`)."""
     width = len(zeros)
     dt = a.dt
     ns = IE + observers.n_states(ek)
@@ -410,13 +411,13 @@ def run_group(W, r0, r1, a, zeros, tk, ek, lk, rec, met, status):
         nxt += 1
     while nl > 0:
         for l in range(nl):
-            stage1(l, W, a, zeros, tk, ek, lk, lo2, hi2, div2)
+            stage1(l, W, a, zeros, tk, wk, ek, lk, lo2, hi2, div2)
         for l in range(nl):
-            stage(l, W, a, zeros, B_K2, 0.5 * dt, 0.5 * dt, tk, ek, lk)
+            stage(l, W, a, zeros, B_K2, 0.5 * dt, 0.5 * dt, tk, wk, ek, lk)
         for l in range(nl):
-            stage(l, W, a, zeros, B_K3, 0.5 * dt, dt, tk, ek, lk)
+            stage(l, W, a, zeros, B_K3, 0.5 * dt, dt, tk, wk, ek, lk)
         for l in range(nl):
-            stage4(l, W, a, zeros, tk, ek, lk)
+            stage4(l, W, a, zeros, tk, wk, ek, lk)
         # the lanes that need attention, last first (a finished lane takes the last lane's place)
         for l in range(nl - 1, -1, -1):
             if W[at(R_FLAG, l)] == 0.0:

@@ -139,8 +139,10 @@ class RunArgs(NamedTuple):
     """What the kernels take for a batch of runs (normalised units), one named value per field.
 
     Built in one place, :meth:`loiter.simulate.Prepared.args`. The parameter rows ``veh, tp, wind,
-    sp, ep, lp`` hold one row per run or one row for all; ``tk, ek, lk`` are the component kinds
-    (target, observer, law); the state width is ``y0.shape[1]``.
+    sp, ep, lp`` hold one row per run or one row for all; ``tk, wk, ek, lk`` are the component kinds
+    (target, wind field, observer, law), one for the whole batch (the wind field's kind is also in
+    every wind row, at :data:`loiter.wind.I_KIND`: :func:`run_args` checks they agree); the state
+    width is ``y0.shape[1]``.
     """
 
     y0: np.ndarray  #: (n, width) initial states
@@ -149,6 +151,7 @@ class RunArgs(NamedTuple):
     veh: np.ndarray
     tk: int
     tp: np.ndarray
+    wk: int
     wind: np.ndarray
     sp: np.ndarray
     ek: int
@@ -167,15 +170,21 @@ class RunArgs(NamedTuple):
     early_stop: bool  #: end converged runs
 
 
-def run_args(y0, run_ids, seed, veh, tk, tp, wind, sp, ek, ep, lk, lp, sigma, dt, n_steps, tick, stride, tol,
+def run_args(y0, run_ids, seed, veh, tk, tp, wk, wind, sp, ek, ep, lk, lp, sigma, dt, n_steps, tick, stride, tol,
              hold, window_start, div_radius, early_stop) -> RunArgs:
-    """:class:`RunArgs` with every field cast to the type the compiled kernels are keyed on."""
+    """:class:`RunArgs` with every field cast to the type the compiled kernels are keyed on; a
+    ``ValueError`` if a wind row's kind (column :data:`loiter.wind.I_KIND`) is not ``wk`` (the
+    kernels fly the batch's ``wk``)."""
     y0 = np.ascontiguousarray(y0, dtype=np.float64)
     rows = [np.ascontiguousarray(r, dtype=np.float64) for r in (veh, tp, wind, sp, ep, lp)]
     for r in rows:
         if r.ndim != 2:
             raise ValueError("parameter rows must be 2-d (one row per run, or one row for all)")
     veh, tp, wind, sp, ep, lp = rows
-    return RunArgs(y0, np.ascontiguousarray(run_ids, dtype=np.int64), np.uint64(seed), veh, int(tk), tp, wind,
-                   sp, int(ek), ep, int(lk), lp, float(sigma), float(dt), int(n_steps), int(tick), int(stride),
+    kinds = wind[:, wind_model.I_KIND]
+    if not np.all(kinds == int(wk)):
+        raise ValueError(f"RunArgs: every wind row must be of the batch's wind kind wk = {int(wk)} "
+                         f"(column wind.I_KIND holds {sorted(set(kinds.tolist()))})")
+    return RunArgs(y0, np.ascontiguousarray(run_ids, dtype=np.int64), np.uint64(seed), veh, int(tk), tp, int(wk),
+                   wind, sp, int(ek), ep, int(lk), lp, float(sigma), float(dt), int(n_steps), int(tick), int(stride),
                    float(tol), float(hold), float(window_start), float(div_radius), bool(early_stop))

@@ -40,20 +40,23 @@ def rhs(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp):
     moving-frame position and squared range (paper eqs. 3, 6), and ``lam``, a bound on ``|λ|`` of the
     loop's Jacobian here: the observer's block plus the law's loop through it (they act on the same
     estimate; norms add), or the vehicle's turn lag if larger (see :data:`.layout.STEP_LIMIT`).
+    The wind field's kind is read from its row (``wind[I_KIND]``, :mod:`loiter.wind`).
     """
-    d, u, xt, yt, rho2, lam, _ = rhs_held(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp,
-                                          0.0, True)
+    d, u, xt, yt, rho2, lam, _ = rhs_held(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind[wind_model.I_KIND],
+                                          wind, ek, ep, lk, lp, 0.0, True)
     return d, u, xt, yt, rho2, lam
 
 
 @jit
-def rhs_held(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp, u_held, fresh):
+def rhs_held(t, y, s_held, continuous, gx, gy, veh, tk, tp, wk, wind, ek, ep, lk, lp, u_held, fresh):
     """:func:`rhs` for the lanes, with the guidance sample-and-hold: a law that states a sample period
     (:func:`sampled`; ``lp[I_SAMPLE] > 0``, :data:`loiter.guidance.base.I_SAMPLE`) is evaluated only when ``fresh``
     (the lanes pass it at the step that starts a guidance period) and flies ``u_held`` otherwise; it
     then adds no stiffness (its command does not depend on the state between samples). A law without
     a sample period is evaluated at every stage whatever ``fresh`` says (bitwise the numbers of
     :func:`rhs`). Returns :func:`rhs`'s tuple and the law's output ``u_law`` (the value to hold).
+    ``wk``: the wind field's kind, passed like the other kinds (a constant in the kernels compiled
+    for fixed kinds, so the dispatch on it folds away; :func:`rhs` passes ``wind[I_KIND]``).
     """
     xT, yT, vTx, vTy = target_state(tk, tp, t)
     px = y[IX] - xT
@@ -62,7 +65,7 @@ def rhs_held(t, y, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, lk, lp
     sn = y[IS]
     xt, yt = rotate(c, sn, px, py)  # paper eq. (3)
     rho2 = px * px + py * py
-    wvx, wvy = wind_velocity(wind[wind_model.I_KIND], wind, y[IX], y[IY], t)
+    wvx, wvy = wind_velocity(wk, wind, y[IX], y[IY], t)
     wx = wvx + gx
     wy = wvy + gy
     rvx = c + wx - vTx
