@@ -2,9 +2,9 @@
 target, observer and law kinds: the kernel compiled for fixed kinds is keyed on it, so its dispatch on
 the wind field folds away, and it gives the generic kernel's numbers bit for bit for every wind kind.
 
-A second wind kind is registered in a child process (the toy gust field of
-``tests/test_contract_toy.py``): a registration keys the compiled-kernel cache of the process that
-makes it, and the suite's own processes keep theirs.
+A second wind kind, a linear shear ``w = (shear y, 0)`` defined here, is registered in a child
+process: a registration keys the compiled-kernel cache of the process that makes it (on this file's
+source), and the suite's own processes keep theirs.
 """
 
 from __future__ import annotations
@@ -15,29 +15,51 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from typing import Literal
 
+import numba
 import numpy as np
 import pytest
 
 from loiter import Scenario, engine, wind
 from loiter.batch import Batch
 from loiter.simulate import Prepared
+from loiter.wind import Wind
 
 HERE = Path(__file__).resolve().parent
+
+SHEAR = 71
+
+
+class ShearField(Wind):
+    """A linear shear on top of the steady ``velocity``: ``w = velocity + (shear y, 0)`` [1/s]."""
+
+    kind: Literal["test_shear"] = "test_shear"
+    shear: float = 0.05
+
+    def pack(self, norm):
+        p = super().pack(norm)
+        p[wind.I_KIND] = SHEAR
+        p[wind.FIRST_WIND_PARAM] = self.shear * norm.time
+        return p
+
+
+@numba.njit
+def shear_velocity(p, x, y, t):
+    return p[0] + p[5] * y, p[1]
+
 
 CHILD = textwrap.dedent("""
     import json, sys
     import numpy as np
     sys.path.insert(0, {here!r})
-    import test_contract_toy as T
-    from loiter import wind
-    wind.register(wind.ComponentKind(T.TOY_WIND, "toy_gust_field", T.ToyGustField, T.toy_wind_velocity))
-    from loiter import _kernels, engine
-    from loiter.batch import Batch
     import test_wind_kind_kernel as W
+    from loiter import wind
+    wind.register(wind.ComponentKind(W.SHEAR, "test_shear", W.ShearField, W.shear_velocity))
+    from loiter import _kernels, engine
     out = {{}}
     kernels = {{}}
-    for name, section in (("steady", {{}}), ("toy", {{"kind": "toy_gust_field"}})):
+    for name, section in (("steady", {{}}), ("shear", {{"kind": "test_shear"}})):
         b = W.paper_batch(section)
         pre = b.pre
         k = engine.kernel_for(pre.tk, pre.ek, pre.lk, pre.width, pre.wk)
@@ -55,7 +77,7 @@ CHILD = textwrap.dedent("""
                          bitwise=bool(np.array_equal(generic[0], fixed[0], equal_nan=True)
                                       and np.array_equal(generic[1], fixed[1])),
                          met=generic[0].tolist(), status=generic[1].tolist())
-    (k0, a0), (k1, a1) = kernels["steady"], kernels["toy"]
+    (k0, a0), (k1, a1) = kernels["steady"], kernels["shear"]
     out["distinct"] = k0 is not k1
     refused = []
     for k, a in ((k0, a1), (k1, a0)):  # each kernel refuses the other wind kind's runs
@@ -89,21 +111,21 @@ def flown():
 
 
 def test_two_wind_kinds_get_two_fixed_kinds_kernels(flown):
-    """The kernel for the toy wind is not the still-air one, and once compiled the policy
+    """The kernel for the shear is not the still-air one, and once compiled the policy
     (``_kernels.choose``, keyed on the wind kind) picks each for its own runs."""
-    assert flown["steady"]["wk"] == wind.STEADY and flown["toy"]["wk"] == 74
+    assert flown["steady"]["wk"] == wind.STEADY and flown["shear"]["wk"] == SHEAR
     assert flown["distinct"]
-    for name in ("steady", "toy"):
+    for name in ("steady", "shear"):
         assert flown[name]["ready"] and flown[name]["chosen"], name
 
 
 def test_each_fixed_kinds_kernel_gives_the_generic_kernels_numbers_bitwise(flown):
-    for name in ("steady", "toy"):
+    for name in ("steady", "shear"):
         assert flown[name]["bitwise"], name
-    # the wind field is flown: the toy wind moves the metrics of every run
-    steady, toy = np.array(flown["steady"]["met"]), np.array(flown["toy"]["met"])
+    # the wind field is flown: the shear moves the metrics of every run
+    steady, shear = np.array(flown["steady"]["met"]), np.array(flown["shear"]["met"])
     col = engine.MET_FIELDS.index("final_radius_error")
-    assert np.all(np.abs(steady[:, col] - toy[:, col]) > 1e-6)
+    assert np.all(np.abs(steady[:, col] - shear[:, col]) > 1e-6)
 
 
 def test_a_fixed_kinds_kernel_refuses_runs_of_another_wind_kind(flown):
@@ -115,7 +137,7 @@ def test_runargs_refuses_a_wind_row_of_another_kind():
     y0, ids = pre.y0, np.arange(pre.y0.shape[0], dtype=np.int64)
     assert pre.args(y0, ids).wk == wind.STEADY
     other = pre.wind.copy()
-    other[0, wind.I_KIND] = 74
+    other[0, wind.I_KIND] = SHEAR
     with pytest.raises(ValueError, match="wind kind wk = 0"):
         pre.args(y0, ids, {"wind": other})
-    assert pre.args(y0, ids, {"wind": other}, wk=74).wk == 74
+    assert pre.args(y0, ids, {"wind": other}, wk=SHEAR).wk == SHEAR
