@@ -141,3 +141,37 @@ def test_runargs_refuses_a_wind_row_of_another_kind():
     with pytest.raises(ValueError, match="wind kind wk = 0"):
         pre.args(y0, ids, {"wind": other})
     assert pre.args(y0, ids, {"wind": other}, wk=SHEAR).wk == SHEAR
+
+
+_KEY_CHILD = textwrap.dedent("""
+    import sys
+    import numba
+    sys.path.insert(0, {here!r})
+    import test_wind_kind_kernel as W
+    from loiter import wind
+    wind.register(wind.ComponentKind(W.SHEAR, "test_shear", W.ShearField, W.shear_velocity))
+    if {second}:
+        wind.register(wind.ComponentKind(W.SHEAR + 1, "test_shear_2", W.SecondShear, W.shear_velocity))
+    print(numba.config.CACHE_DIR)
+""")
+
+
+class SecondShear(ShearField):
+    """The same field under a second kind (for the cache-key test only)."""
+
+    kind: Literal["test_shear_2"] = "test_shear_2"
+
+
+def test_the_compiled_code_cache_is_keyed_on_which_components_are_registered():
+    """Two processes that register different components from the same source file compile
+    different dispatches, so they must not share a disk cache (one would load the other's dispatch
+    and fly NaN for the kinds it lacks); the same registrations share one."""
+    def cache_dir(second: bool) -> str:
+        out = subprocess.run([sys.executable, "-c", _KEY_CHILD.format(here=str(HERE), second=second)],
+                             capture_output=True, text=True, check=True, timeout=120)
+        return out.stdout.strip().splitlines()[-1]
+
+    one, both, again = cache_dir(False), cache_dir(True), cache_dir(False)
+    assert "components-" in one and "components-" in both
+    assert one != both
+    assert one == again

@@ -51,6 +51,9 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 _DISPATCHERS: list = []
 #: the source files of the components registered from outside the package, and whether one has none
 _EXTERNAL: dict[str, bytes] = {}
+#: which components were registered from outside the package (registry, name, kind): two processes
+#: registering different components from the same source file compile different dispatches
+_IDENTITIES: set[str] = set()
 _NO_DISK_CACHE = False
 _BASE_CACHE_DIR = numba.config.CACHE_DIR
 _LIBRARY_PATHS = tuple(p for p in {sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib", "purelib", "platlib")})
@@ -87,11 +90,14 @@ def _sources(obj, seen: set, out: set) -> bool:
     return ok
 
 
-def key_on_components(objects) -> None:
+def key_on_components(objects, identity: str = "") -> None:
     """Key the disk cache of every compiled function of the package also on the sources of
     ``objects`` (a component's compiled functions and config class, registered from outside the
-    package), or take them off the disk cache if one of those has no source file."""
+    package) and on which components were registered (``identity``: the registry, name and kind),
+    or take them off the disk cache if one of those has no source file."""
     global _NO_DISK_CACHE
+    if identity:
+        _IDENTITIES.add(identity)
     files: set = set()
     if not all([_sources(o, set(), files) for o in objects]):
         _NO_DISK_CACHE = True
@@ -105,6 +111,8 @@ def key_on_components(objects) -> None:
     for path in sorted(_EXTERNAL):
         h.update(path.encode())
         h.update(_EXTERNAL[path])
+    for identity in sorted(_IDENTITIES):
+        h.update(b"\0" + identity.encode())
     numba.config.CACHE_DIR = os.path.join(_BASE_CACHE_DIR, "components-" + h.hexdigest()[:16])
     for d in _DISPATCHERS:
         if not isinstance(d._cache, NullCache):

@@ -87,7 +87,8 @@ class Registry(Generic[E]):
             raise RuntimeError(f"{self.what} {name!r} registered after the engine's dispatch was compiled; "
                                "register it when its module is imported, before the first run")
         if external:
-            _jit.key_on_components(functions + ([config] if config is not None else []))
+            _jit.key_on_components(functions + ([config] if config is not None else []),
+                                   identity=f"{self.what}:{name}:{kind}")
         self._entries[kind] = entry
         return entry
 
