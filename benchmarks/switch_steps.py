@@ -84,7 +84,7 @@ def laws_cases(n_starts):
 
 
 def compare_cases(scenarios=None):
-    from loiter.analysis.compare import _starts
+    from loiter.analysis.compare import cell_runs
     from loiter.analysis.compare_suite import _load, default_suite_path
 
     suite, cells, _ = _load(default_suite_path())
@@ -97,15 +97,7 @@ def compare_cases(scenarios=None):
             continue
         entry = entries[cell.scenario]
         sc = cell.sc
-        xt0, yt0, direction = _starts(suite, entry, n)
-        fields = {}
-        v = sc.vehicle.speed
-        if entry.target_speed > 0:
-            fields["target.velocity.0"] = entry.target_speed * v * np.cos(direction)
-            fields["target.velocity.1"] = entry.target_speed * v * np.sin(direction)
-        if entry.wind_speed > 0:
-            fields["wind.velocity.0"] = -entry.wind_speed * v * np.cos(direction)
-            fields["wind.velocity.1"] = -entry.wind_speed * v * np.sin(direction)
+        xt0, yt0, _, fields = cell_runs(cell, suite, entry, n)
         T = sc.normalisation().time
         sample = sc.run.stride * sc.run.dt / T
 

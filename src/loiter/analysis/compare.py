@@ -105,11 +105,12 @@ def _starts(suite: CompareSuite, scenario: ScenarioEntry, n: int):
     return r * np.cos(bearing), r * np.sin(bearing), direction
 
 
-def _run_cell(cell: _Cell, suite: CompareSuite, entry: ScenarioEntry, n: int) -> dict[str, np.ndarray]:
+def cell_runs(cell: _Cell, suite: CompareSuite, entry: ScenarioEntry, n: int):
+    """The first ``n`` starts of a cell and its per-run fields: ``(xt0, yt0, direction, fields)``
+    (the target's velocity or the wind towards each run's drawn direction)."""
     xt0, yt0, direction = _starts(suite, entry, n)
-    sc = cell.sc
     fields = {}
-    v = sc.vehicle.speed
+    v = cell.sc.vehicle.speed
     if entry.target_speed > 0:
         fields["target.velocity.0"] = entry.target_speed * v * np.cos(direction)
         fields["target.velocity.1"] = entry.target_speed * v * np.sin(direction)
@@ -118,6 +119,13 @@ def _run_cell(cell: _Cell, suite: CompareSuite, entry: ScenarioEntry, n: int) ->
         # the target exactly as with a target moving towards ``direction`` at the same speed
         fields["wind.velocity.0"] = -entry.wind_speed * v * np.cos(direction)
         fields["wind.velocity.1"] = -entry.wind_speed * v * np.sin(direction)
+    return xt0, yt0, direction, fields
+
+
+def _run_cell(cell: _Cell, suite: CompareSuite, entry: ScenarioEntry, n: int) -> dict[str, np.ndarray]:
+    xt0, yt0, direction, fields = cell_runs(cell, suite, entry, n)
+    sc = cell.sc
+    v = sc.vehicle.speed
     batch = Batch(sc, xt0, yt0, fields=fields, run_ids=np.arange(n))
     met, status = batch.run(early_stop=False, tol=suite.tolerance)
     met_c, status_c = batch.run(early_stop=False, tol=suite.capture_tolerance)
