@@ -10,23 +10,13 @@ import numpy as np
 import xarray as xr
 
 from .. import engine
+from ..analysis.quantile import failure_quantile
 from .compare_cells import MODELS
 from .compare_runs import _AIRCRAFT_FIELDS, _RUN_FIELDS, TRACK_EVERY, _key
 
 SUMMARY_FIELDS = ("failed", "flown", "settle_time_median", "capture_failed", "capture_time_median",
                   "steady_mean_error", "steady_max_error", "steady_worst_error", "u_rms_ratio",
                   "saturated_fraction", "sign_changes_per_min", "not_step_converged")
-
-
-def _quantile_inf(values: np.ndarray, q: float) -> float:
-    s = np.sort(values)
-    if s.size == 0:
-        return math.nan
-    pos = q * (s.size - 1)
-    lo, hi = math.floor(pos), math.ceil(pos)
-    if not (math.isfinite(s[lo]) and math.isfinite(s[hi])):
-        return math.inf
-    return float(s[lo] + (pos - lo) * (s[hi] - s[lo]))
 
 
 def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
@@ -46,9 +36,9 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
 
     settle = np.where(ok, runs["settle_time"], np.inf)[known]
     return {"failed": float(np.mean(~ok & known)), "flown": float(flown.mean()),
-            "settle_time_median": _quantile_inf(settle, 0.5) if settle.size else math.nan,
+            "settle_time_median": failure_quantile(settle, 0.5),
             "capture_failed": float(1 - cap.mean()),
-            "capture_time_median": _quantile_inf(np.where(cap, runs["capture_time"], np.inf), 0.5),
+            "capture_time_median": failure_quantile(np.where(cap, runs["capture_time"], np.inf), 0.5),
             "steady_mean_error": over("steady_mean_error", np.median),
             "steady_max_error": over("steady_max_error", np.median),
             "steady_worst_error": over("steady_max_error", np.max),

@@ -240,10 +240,10 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
 
     return {
         "failed": float(np.mean(~ok & known)),
-        "settle_time_median": failure_quantile(settle, 0.5) if settle.size else math.nan,
-        "settle_time_p90": failure_quantile(settle, 0.9) if settle.size else math.nan,
+        "settle_time_median": failure_quantile(settle, 0.5),
+        "settle_time_p90": failure_quantile(settle, 0.9),
         "capture_failed": float(np.mean(~cap_ok & cap_known)),
-        "capture_time_median": failure_quantile(capture, 0.5) if capture.size else math.nan,
+        "capture_time_median": failure_quantile(capture, 0.5),
         "steady_mean_error": over("steady_mean_error", np.median),
         "steady_max_error": over("steady_max_error", np.median),
         "steady_worst_error": over("steady_max_error", np.max),

@@ -143,12 +143,11 @@ def law_table(*, quick: bool = False, seed: int = 0) -> xr.Dataset:
         known = status[idx] != layout.NOT_STEP_CONVERGED
         t, r = settle[idx][known], ratio[idx][known]
         ok = np.isfinite(t)
-        if t.size:
-            summary["time_median"][idx] = failure_quantile(t, 0.5)
-            summary["time_p90"][idx] = failure_quantile(t, 0.9)
-            summary["ratio_mean"][idx] = float(np.mean(r[ok])) if ok.any() else math.nan
-            summary["ratio_median"][idx] = failure_quantile(r, 0.5)
-            summary["ratio_p90"][idx] = failure_quantile(r, 0.9)
+        summary["time_median"][idx] = failure_quantile(t, 0.5)  # NaN where every run is flagged
+        summary["time_p90"][idx] = failure_quantile(t, 0.9)
+        summary["ratio_mean"][idx] = float(np.mean(r[ok])) if ok.any() else math.nan
+        summary["ratio_median"][idx] = failure_quantile(r, 0.5)
+        summary["ratio_p90"][idx] = failure_quantile(r, 0.9)
         summary["fail"][idx] = float(np.sum(~ok)) / status[idx].size
         summary["switches_per_time"][idx] = float(np.median(switches[idx]))
         summary["not_step_converged"][idx] = float(np.mean(status[idx] == layout.NOT_STEP_CONVERGED))
