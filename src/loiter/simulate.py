@@ -101,7 +101,7 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     # used (re-run for its stiffness down to the cap): every run is compared at least once
     cap = np.maximum(MAX_REFINEMENTS, level + 1)
     pending = np.flatnonzero(status != engine.STEP_UNSTABLE)
-    n_refined, n_flagged = pending.size, 0
+    n_refined = pending.size
     flagged = np.zeros(0, dtype=np.int64)
     while pending.size:
         nxt = []
@@ -125,13 +125,12 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     flagged = flagged[status[flagged] != engine.STEP_UNSTABLE]
     status[flagged] = engine.NOT_STEP_CONVERGED
     met[flagged, j] = math.nan
-    n_flagged = flagged.size
     head = f"{what}: " if what else ""
     log.debug("%s%d run(s) of a discontinuous component refined over the step (down to dt / %d)", head, n_refined,
               2**MAX_REFINEMENTS)
-    if n_flagged:
+    if flagged.size:
         log.warning("%s%d of %d runs of a discontinuous component are not step-converged down to dt / %d (status "
-                    "not_step_converged, no settle time)", head, n_flagged, status.size,
+                    "not_step_converged, no settle time)", head, flagged.size, status.size,
                     2 ** int(max(MAX_REFINEMENTS, level[flagged].max())))
 
 
