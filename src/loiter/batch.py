@@ -123,15 +123,24 @@ class Batch:
         return initial_states(sc, sc.guidance)
 
     def run(self, run_ids=None, *, early_stop: bool = True, hold: float | None = None,
-            tol: float | None = None, fixed_kinds: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+            tol: float | None = None, capture_tol: float | None = None,
+            fixed_kinds: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Integrate the runs ``run_ids`` (default all); returns ``(met (n, N_MET), status (n,))``.
 
         ``early_stop`` ends a run once it has stayed on the loiter for ``hold`` (default one
         revolution, 2π); ``tol`` overrides the scenario's tolerance (fraction of ``R``);
+        ``capture_tol`` (a fraction of ``R``, with ``early_stop=False`` only) is a second band
+        watched in the same flights: ``met``'s ``capture_time`` and ``capture_status`` are then,
+        bit for bit, the settle time and the status of the same runs flown with ``tol=capture_tol``
+        (the step refinement of a discontinuous component is made for each band on its own:
+        :func:`loiter.simulate.refine_discontinuous`); None: they repeat ``tol``'s.
         ``fixed_kinds`` forces (``True``) or forbids (``False``) the kernel compiled for this
         scenario's component kinds (default: the policy of :mod:`loiter._kernels` — the fixed-kinds
         kernel whenever it is compiled or cached on disk, or the job is large).
         """
+        if capture_tol is not None and early_stop:
+            raise ValueError("Batch.run: capture_tol needs early_stop=False (an early stop ends a run at tol's "
+                             "band, and the second band's outcome would be that of the shortened run)")
         ids = np.arange(self.n) if run_ids is None else np.asarray(run_ids, np.int64)
         pre = self.pre
         y0 = self.initial_states(ids)
@@ -147,7 +156,7 @@ class Batch:
             rec = np.full((sub.size, 1, engine.N_REC), np.nan)
             m = np.full((sub.size, engine.N_MET), np.nan)
             st = np.zeros(sub.size, np.int8)
-            over = {"tol": tol, "hold": hold}
+            over = {"tol": tol, "capture_tol": capture_tol, "hold": hold}
             args = (p.args(y0[sub], self.run_ids[ids[sub]], sel, stride=p.n_steps + 1, early_stop=early_stop,
                            **{k: v for k, v in over.items() if v is not None}), rec, m, st)
             if kernel is None:  # the policy: loiter._kernels
@@ -160,5 +169,5 @@ class Batch:
 
         run(pre, np.arange(n))
         rerun_step_unstable(pre, status, run, self.scenario.name)
-        refine_discontinuous(pre, met, status, run, what=self.scenario.name)
+        refine_discontinuous(pre, met, status, run, what=self.scenario.name, capture=capture_tol is not None)
         return met, status

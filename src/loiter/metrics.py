@@ -70,7 +70,7 @@ def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
                       + (zh[i, last, 2] - yt[i, last]) ** 2) if pre.ek != 0 else np.nan
         sg = np.sign(ui[np.abs(ui) > 1e-12])
         win = t[: last + 1] >= pre.window_start
-        met[i] = (last_out if status[i] == layout.CONVERGED else np.nan, rad[-1],
+        met[i, :layout.MET_CAPTURE_TIME] = (last_out if status[i] == layout.CONVERGED else np.nan, rad[-1],
                   np.hypot(xt[i, last], yt[i, last] + pre.sigma), err,
                   np.abs(ui).max(initial=0.0), np.count_nonzero(np.diff(sg)),
                   dt_rec * np.count_nonzero(np.abs(ui) >= umax), dt_rec * np.sum(ui**2), np.nan, np.nan,
@@ -78,6 +78,9 @@ def from_recording(rec: np.ndarray, pre) -> tuple[np.ndarray, np.ndarray]:
                   np.abs(rad[win]).max() if win.any() else np.nan, t_end,
                   np.nan, np.nan,  # no fixed step: no stiffness ratio and no step to report
                   *rec[i, last, layout.REC_VX_EST:layout.REC_VINFO + 1])  # the moving-target estimate
+    # one band, the tolerance's: the second band's metrics repeat it (the engine's with capture_tol = tol)
+    met[:, layout.MET_CAPTURE_TIME] = met[:, layout.MET_SETTLE_TIME]
+    met[:, layout.MET_CAPTURE_STATUS] = status
     return met, status
 
 

@@ -150,6 +150,8 @@ def build_dataset(sc, pre, rec, met, status, integrator: str, extra: dict | None
     for name, (values, units, long_name) in (extra or {}).items():
         ds[name] = (dims, values, {"units": units, "long_name": long_name})
     for j, name in enumerate(layout.MET_FIELDS):
+        if name in layout.CAPTURE_FIELDS:  # a simulation watches one band, run.tolerance's
+            continue
         unit, dim = _MET_UNITS[name]
         scale = {"time": norm.time, "length": norm.length, "speed": norm.speed, None: 1.0}[dim]
         ds[name] = ("run", met[:, j] * scale, {"units": unit, **({"long_name": _MET_LONG[name]}

@@ -75,8 +75,40 @@ def _levels_of(pre: Prepared, met: np.ndarray) -> np.ndarray:
     return np.rint(np.log2(pre.dt / np.where(np.isfinite(used), used, pre.dt))).astype(int)
 
 
+class _Band:
+    """One band whose outcome :func:`refine_discontinuous` refines: where its status and settle time
+    are, and which results it owns (the columns of ``met`` and the arrays it restores when it keeps
+    a coarser step's results). ``j_status`` None: the status is ``status`` (the first band)."""
+
+    def __init__(self, met, status, j_settle, cols, arrays=(), j_status=None):
+        self.met, self.status, self.j, self.j_status = met, status, j_settle, j_status
+        self.cols = np.asarray(cols)
+        self.arrays = ((status,) if j_status is None else ()) + tuple(arrays)
+        self.label = "" if j_status is None else f" ({engine.MET_FIELDS[j_settle]})"
+
+    def outcome(self, ids):
+        """``(status, settle time)`` of the runs ``ids`` (copies)."""
+        st = self.status[ids] if self.j_status is None else self.met[ids, self.j_status]
+        return st.copy(), self.met[ids, self.j].copy()
+
+    def save(self, ids):
+        return [self.met[np.ix_(ids, self.cols)]] + [a[ids].copy() for a in self.arrays]
+
+    def restore(self, ids, saved, sel):
+        self.met[np.ix_(ids[sel], self.cols)] = saved[0][sel]
+        for a, k in zip(self.arrays, saved[1:]):
+            a[ids[sel]] = k[sel]
+
+    def flag(self, ids):
+        if self.j_status is None:
+            self.status[ids] = engine.NOT_STEP_CONVERGED
+        else:
+            self.met[ids, self.j_status] = engine.NOT_STEP_CONVERGED
+        self.met[ids, self.j] = math.nan
+
+
 def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run: Callable,
-                         arrays: tuple = (), what: str = "") -> None:
+                         arrays: tuple = (), what: str = "", capture: bool = False) -> None:
     """The step refinement of the runs of a discontinuous component (docs/theory.md §6.1).
 
     A discontinuous law or observer has no eigenvalue for the step check, and where the exact loop
@@ -91,47 +123,68 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     metrics and gets the status ``not_step_converged`` (and no settle time). ``run(p, ids)``
     integrates the runs ``ids`` with the :class:`Prepared` ``p`` into ``met``, ``status`` and
     ``arrays`` (other per-run arrays, e.g. the recording) in place. Nothing happens for runs of
-    components that do not declare themselves discontinuous (:func:`discontinuous`)."""
+    components that do not declare themselves discontinuous (:func:`discontinuous`).
+
+    ``capture``: the second band of the same flights (the metrics ``capture_time`` and
+    ``capture_status``, :data:`loiter.engine.layout.CAPTURE_FIELDS`) is refined too, on its own: a
+    run is flown at the next step until each band has accepted it by the rule above, and each band
+    keeps the results of the step it accepted — the first band (``status`` and every metric but the
+    second band's, and ``arrays``) and the second band (its two metrics) each as if the flight had
+    watched that band alone (a flight does not depend on the band it watches unless it stops early);
+    ``not_step_converged`` is given per band."""
     if not discontinuous(pre) or MAX_REFINEMENTS <= 0:
         return
-    j = engine.MET_FIELDS.index("settle_time")
     sample = pre.stride * pre.dt * (1 + 1e-9)
+    j_time, j_status = (engine.MET_FIELDS.index(f) for f in engine.CAPTURE_FIELDS)
+    second = (j_time, j_status) if capture else ()
+    bands = [_Band(met, status, engine.MET_FIELDS.index("settle_time"),
+                   [c for c in range(met.shape[1]) if c not in second], arrays)]
+    if capture:
+        bands.append(_Band(met, status, j_time, [j_time, j_status], j_status=j_status))
     level = _levels_of(pre, met)
     # the finest step per run: run.dt / 2**MAX_REFINEMENTS, or one halving below the step a run already
     # used (re-run for its stiffness down to the cap): every run is compared at least once
     cap = np.maximum(MAX_REFINEMENTS, level + 1)
-    pending = np.flatnonzero(status != engine.STEP_UNSTABLE)
-    n_refined = pending.size
-    flagged = np.zeros(0, dtype=np.int64)
-    while pending.size:
-        nxt = []
-        for L in np.unique(level[pending]):
-            ids = pending[level[pending] == L]
-            keep = [a[ids].copy() for a in (met, status) + tuple(arrays)]
+    everyone = np.arange(status.size)
+    # per band: the runs whose two last steps have not agreed yet (a step_unstable run is not refined).
+    # The bands start at the same step and each waiting band moves on with every flight of the run, so
+    # a run's waiting bands are always at the run's one level
+    waiting = [b.outcome(everyone)[0] != engine.STEP_UNSTABLE for b in bands]
+    n_refined = int(np.count_nonzero(np.logical_or.reduce(waiting)))
+    flagged = [np.zeros(0, dtype=np.int64) for _ in bands]
+    while (fly := np.flatnonzero(np.logical_or.reduce(waiting))).size:
+        for L in np.unique(level[fly]):
+            ids = fly[level[fly] == L]
+            keep = [(b.outcome(ids), b.save(ids)) for b in bands]
             p = pre
             for _ in range(int(L) + 1):
                 p = p.halved()
             run(p, ids)
-            s0, s1 = keep[0][:, j], met[ids, j]
-            same = ((keep[1] == status[ids]) & (status[ids] != engine.STEP_UNSTABLE)
-                    & ((np.isnan(s0) & np.isnan(s1)) | (np.abs(s0 - s1) <= sample)))
-            for a, k in zip((met, status) + tuple(arrays), keep):  # agreed: the coarser step's result
-                a[ids[same]] = k[same]
-            level[ids[~same]] = L + 1
-            nxt.append(ids[~same])
-        pending = np.concatenate(nxt)
-        flagged = np.concatenate([flagged, pending[level[pending] >= cap[pending]]])
-        pending = pending[level[pending] < cap[pending]]
-    flagged = flagged[status[flagged] != engine.STEP_UNSTABLE]
-    status[flagged] = engine.NOT_STEP_CONVERGED
-    met[flagged, j] = math.nan
+            moved = np.zeros(ids.size, dtype=bool)
+            for b, ((st0, s0), saved), wait in zip(bands, keep, waiting):
+                st1, s1 = b.outcome(ids)
+                same = ((st0 == st1) & (st1 != engine.STEP_UNSTABLE)
+                        & ((np.isnan(s0) & np.isnan(s1)) | (np.abs(s0 - s1) <= sample)))
+                w = wait[ids]
+                # agreed, or accepted before: the band keeps the coarser step's result
+                b.restore(ids, saved, same | ~w)
+                wait[ids[w & same]] = False
+                moved |= w & ~same
+            level[ids[moved]] = L + 1
+        for k, wait in enumerate(waiting):
+            out = np.flatnonzero(wait & (level >= cap))
+            wait[out] = False
+            flagged[k] = np.concatenate([flagged[k], out])
     head = f"{what}: " if what else ""
     log.debug("%s%d run(s) of a discontinuous component refined over the step (down to dt / %d)", head, n_refined,
               2**MAX_REFINEMENTS)
-    if flagged.size:
-        log.warning("%s%d of %d runs of a discontinuous component are not step-converged down to dt / %d (status "
-                    "not_step_converged, no settle time)", head, flagged.size, status.size,
-                    2 ** int(max(MAX_REFINEMENTS, level[flagged].max())))
+    for b, fl in zip(bands, flagged):
+        fl = fl[b.outcome(fl)[0] != engine.STEP_UNSTABLE]
+        b.flag(fl)
+        if fl.size:
+            log.warning("%s%d of %d runs of a discontinuous component are not step-converged%s down to dt / %d "
+                        "(status not_step_converged, no settle time)", head, fl.size, status.size, b.label,
+                        2 ** int(max(MAX_REFINEMENTS, level[fl].max())))
 
 
 def _guarded(fn):
@@ -324,10 +377,12 @@ class Prepared:
         """The engine's packed argument (:class:`loiter.engine.RunArgs`) for the runs with initial states
         ``y0`` and global ids ``run_ids``: this prepared scenario's parameter rows (or ``rows``, by
         name: per-run rows of a sweep) and fields; ``fields`` overrides any of them by name
-        (``tol=``, ``hold=``, ``stride=``, ``early_stop=``)."""
+        (``tol=``, ``capture_tol=`` — the second band, None: ``tol`` —, ``hold=``, ``stride=``,
+        ``early_stop=``)."""
         base = dict(y0=y0, run_ids=run_ids, seed=self.seed, veh=self.veh, tk=self.tk, tp=self.tp, wk=self.wk,
                     wind=self.wind, sp=self.sp, ek=self.ek, ep=self.ep, lk=self.lk, lp=self.lp, sigma=self.sigma,
-                    dt=self.dt, n_steps=self.n_steps, tick=self.tick, stride=self.stride, tol=self.tol, hold=self.hold,
+                    dt=self.dt, n_steps=self.n_steps, tick=self.tick, stride=self.stride, tol=self.tol,
+                    capture_tol=None, hold=self.hold,
                     window_start=self.window_start, div_radius=float(self.scenario.run.divergence_radius),
                     early_stop=False)
         base.update(rows or {})

@@ -127,8 +127,8 @@ def _run_cell(cell: _Cell, suite: CompareSuite, entry: ScenarioEntry, n: int) ->
     sc = cell.sc
     v = sc.vehicle.speed
     batch = Batch(sc, xt0, yt0, fields=fields, run_ids=np.arange(n))
-    met, status = batch.run(early_stop=False, tol=suite.tolerance)
-    met_c, status_c = batch.run(early_stop=False, tol=suite.capture_tolerance)
+    # one flight for both bands (the flight does not depend on the band it watches without an early stop)
+    met, status = batch.run(early_stop=False, tol=suite.tolerance, capture_tol=suite.capture_tolerance)
     norm = batch.pre.norm
     R, T = norm.length, norm.time
     t_end = met[:, _M["t_end"]]
@@ -138,8 +138,8 @@ def _run_cell(cell: _Cell, suite: CompareSuite, entry: ScenarioEntry, n: int) ->
     return {
         "status": status.astype(np.int8),
         "settle_time": met[:, _M["settle_time"]] * T,
-        "capture_status": status_c.astype(np.int8),
-        "capture_time": met_c[:, _M["settle_time"]] * T,
+        "capture_status": met[:, _M["capture_status"]].astype(np.int8),
+        "capture_time": met[:, _M["capture_time"]] * T,
         "steady_mean_error": met[:, _M["steady_mean_abs_radius_error"]] * R,
         "steady_max_error": met[:, _M["steady_max_abs_radius_error"]] * R,
         "final_radius_error": met[:, _M["final_radius_error"]] * R,

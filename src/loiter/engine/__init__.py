@@ -29,17 +29,17 @@ from __future__ import annotations
 
 from .kernels import (FIXED_KINDS_MIN_WORK, custom_kernel, generic_kernel, group_size, kernel, kernel_for,
                       rebind, run_batch)
-from .layout import (CONVERGED, DIVERGED, GROUP_MAX, IC, IE, IS, ITH, IW, IX, IY, LANES, MET_FIELDS, N_MET,
-                     N_REC, NON_FINITE, NOT_CONVERGED, NOT_STEP_CONVERGED, REC_FIELDS, STATUS, STEP_LIMIT,
-                     STEP_UNSTABLE, RunArgs,
+from .layout import (CAPTURE_FIELDS, CONVERGED, DIVERGED, GROUP_MAX, IC, IE, IS, ITH, IW, IX, IY, LANES,
+                     MET_FIELDS, N_MET, N_REC, NON_FINITE, NOT_CONVERGED, NOT_STEP_CONVERGED, REC_FIELDS, STATUS,
+                     STEP_LIMIT, STEP_UNSTABLE, RunArgs,
                      Status, run_args, state_width)
 from .reference import run_reference
 from .rhs import derivative, rhs, tick_update
 
 
-__all__ = ["CONVERGED", "DIVERGED", "FIXED_KINDS_MIN_WORK", "GROUP_MAX", "IC", "IE", "IS", "ITH", "IW", "IX",
-           "IY", "LANES", "MET_FIELDS", "N_MET", "N_REC", "NON_FINITE", "NOT_CONVERGED", "NOT_STEP_CONVERGED",
-           "REC_FIELDS",
+__all__ = ["CAPTURE_FIELDS", "CONVERGED", "DIVERGED", "FIXED_KINDS_MIN_WORK", "GROUP_MAX", "IC", "IE", "IS", "ITH",
+           "IW", "IX", "IY", "LANES", "MET_FIELDS", "N_MET", "N_REC", "NON_FINITE", "NOT_CONVERGED",
+           "NOT_STEP_CONVERGED", "REC_FIELDS",
            "STATUS", "STEP_LIMIT", "STEP_UNSTABLE", "RunArgs", "Status", "custom_kernel", "derivative",
            "generic_kernel", "group_size", "kernel", "kernel_for", "rebind", "rhs", "run_args", "run_batch", "run_reference",
            "state_width", "tick_update"]

@@ -35,12 +35,14 @@ from .layout import (B_K1, B_K2, B_K3, B_Y, B_YOLD, B_YS, CONVERGED, DIVERGED, G
                      MET_FINAL_REDUCED_DISTANCE, MET_MAX_ABS_U, MET_MAX_STIFFNESS_DT, MET_OUTLIERS,
                      MET_SATURATED_TIME, MET_SETTLE_TIME, MET_SIGN_CHANGES, MET_STEADY_MAX, MET_STEADY_MEAN,
                      MET_T_END, NON_FINITE, NOT_CONVERGED, R_CODE, R_EFFORT, R_EP, R_FLAG, R_GX, R_GY, R_LAM,
-                     R_LAST_OUT, R_LP, R_MAXU, R_NDROP, R_NEXT_G, R_NEXT_REC, R_NEXT_TICK, R_NOUT, R_NSIGN, R_REC, R_RHO2,
+                     R_LAST_OUT, R_LAST_OUT_CAP, R_LP, R_MAXU, R_NDROP, R_NEXT_G, R_NEXT_REC, R_NEXT_TICK, R_NOUT,
+                     R_NSIGN, R_REC, R_RHO2,
                      R_RUN, R_SAT, R_SHELD, R_SIGN_PREV, R_SP, R_STEP, R_TICK, R_TP, R_U, R_UHELD, R_VEH, R_WIND, R_WMAX,
                      R_WN, R_WSUM, R_XT, R_YT, REC_COS, REC_S, REC_SIN, REC_TARGET_X, REC_TARGET_Y, REC_THETA,
                      REC_U, REC_W, REC_X, REC_Y, REC_ZHAT1, REC_ZHAT2, REC_ZHAT3, STEP_LIMIT, STEP_UNSTABLE, at,
                      ring_row, state_row)
-from .layout import MET_VINFO, MET_VX_EST, MET_VY_EST, REC_VINFO, REC_VX_EST, REC_VY_EST
+from .layout import (MET_CAPTURE_STATUS, MET_CAPTURE_TIME, MET_VINFO, MET_VX_EST, MET_VY_EST, REC_VINFO, REC_VX_EST,
+                     REC_VY_EST)
 from .rhs import rhs_held, sampled, tick_update
 from .tuples import axpy, finite, load, rk4_sum, store
 
@@ -134,8 +136,9 @@ def _hold_covariance(l, W, width, ek, w, h):
 
 
 @jit
-def stage1(l, W, a, zeros, tk, wk, ek, lk, lo2, hi2, div2):
-    """Stage 1 of lane ``l``'s step: ``k1`` at the step's start, and the per-step metrics (branch-free)."""
+def stage1(l, W, a, zeros, tk, wk, ek, lk, lo2, hi2, div2, lo2c, hi2c):
+    """Stage 1 of lane ``l``'s step: ``k1`` at the step's start, and the per-step metrics (branch-free);
+    ``lo2, hi2`` / ``lo2c, hi2c``: the squared bounds of the band of ``tol`` / ``capture_tol``."""
     width = len(zeros)
     dt = a.dt
     veh, tp, wind, ep, lp = _params(W, l)
@@ -156,6 +159,8 @@ def stage1(l, W, a, zeros, tk, wk, ek, lk, lo2, hi2, div2):
     div = rho2 > div2
     inside = lo2 <= rho2 <= hi2 and a.sigma * yt < 0.0
     last_out = W[at(R_LAST_OUT, l)] if (inside or div) else t
+    inside_c = lo2c <= rho2 <= hi2c and a.sigma * yt < 0.0  # the second band: the same test
+    last_out_c = W[at(R_LAST_OUT_CAP, l)] if (inside_c or div) else t
     win = t >= a.window_start and not div
     ae = abs(math.sqrt(rho2) - 1.0)
     end = step == a.n_steps
@@ -163,6 +168,7 @@ def stage1(l, W, a, zeros, tk, wk, ek, lk, lo2, hi2, div2):
     go = not (div or end or stop)
     au = abs(u)
     W[at(R_LAST_OUT, l)] = last_out
+    W[at(R_LAST_OUT_CAP, l)] = last_out_c
     lam_max = W[at(R_LAM, l)]
     W[at(R_LAM, l)] = lam if lam > lam_max else lam_max  # a NaN never wins
     W[at(R_WSUM, l)] += ae if win else 0.0
@@ -335,16 +341,22 @@ def _finish(l, W, a, zeros, t, code, row_y, ek, ns, met, status):
     dt = a.dt
     i = int(W[at(R_RUN, l)])
     last_out = W[at(R_LAST_OUT, l)]
+    last_out_c = W[at(R_LAST_OUT_CAP, l)]
+    # the status at the second band: derived from the same code as the first
+    code_c = CONVERGED if (code == NOT_CONVERGED and t - last_out_c >= a.hold) else code
     if code == NOT_CONVERGED and t - last_out >= a.hold:
         code = CONVERGED
     lam_dt = W[at(R_LAM, l)] * dt
     if lam_dt > STEP_LIMIT:
         code = STEP_UNSTABLE
+        code_c = STEP_UNSTABLE
     rho2 = W[at(R_RHO2, l)]
     xt = W[at(R_XT, l)]
     yt = W[at(R_YT, l)]
     status[i] = code
     met[i, MET_SETTLE_TIME] = last_out if code == CONVERGED else math.nan
+    met[i, MET_CAPTURE_TIME] = last_out_c if code_c == CONVERGED else math.nan
+    met[i, MET_CAPTURE_STATUS] = code_c
     met[i, MET_FINAL_RADIUS_ERROR] = math.sqrt(rho2) - 1.0
     met[i, MET_FINAL_REDUCED_DISTANCE] = math.sqrt(xt * xt + (yt + a.sigma) ** 2)
     if ns > IE:
@@ -397,6 +409,8 @@ def run_group(W, r0, r1, a, zeros, tk, wk, ek, lk, rec, met, status):
     n_rows = W.shape[0] // LANES
     lo2 = (1.0 - a.tol) ** 2
     hi2 = (1.0 + a.tol) ** 2
+    lo2c = (1.0 - a.capture_tol) ** 2
+    hi2c = (1.0 + a.capture_tol) ** 2
     div2 = a.div_radius * a.div_radius
     r_y = state_row(B_Y, width)
     r_yold = state_row(B_YOLD, width)
@@ -411,7 +425,7 @@ def run_group(W, r0, r1, a, zeros, tk, wk, ek, lk, rec, met, status):
         nxt += 1
     while nl > 0:
         for l in range(nl):
-            stage1(l, W, a, zeros, tk, wk, ek, lk, lo2, hi2, div2)
+            stage1(l, W, a, zeros, tk, wk, ek, lk, lo2, hi2, div2, lo2c, hi2c)
         for l in range(nl):
             stage(l, W, a, zeros, B_K2, 0.5 * dt, 0.5 * dt, tk, wk, ek, lk)
         for l in range(nl):

@@ -84,14 +84,23 @@ REC_FIELDS = ("x", "y", "theta", "w", "target_x", "target_y", "zhat1", "zhat2", 
 N_REC = len(REC_FIELDS)
 (REC_X, REC_Y, REC_THETA, REC_W, REC_TARGET_X, REC_TARGET_Y, REC_ZHAT1, REC_ZHAT2, REC_ZHAT3, REC_U, REC_S,
  REC_COS, REC_SIN, REC_VX_EST, REC_VY_EST, REC_VINFO) = range(N_REC)
+#: the last two: the second band the engine watches in the same flight (``RunArgs.capture_tol``): the
+#: settle time and the status at that band, derived as ``settle_time`` and the status are at ``tol``
+#: (the status as its integer code; :data:`CAPTURE_FIELDS`)
 MET_FIELDS = ("settle_time", "final_radius_error", "final_reduced_distance", "final_err_norm",
               "max_abs_u", "sign_changes", "saturated_time", "effort", "dropped", "outliers",
               "steady_mean_abs_radius_error", "steady_max_abs_radius_error", "t_end", "max_stiffness_dt",
-              "dt_used", "final_target_vx_est", "final_target_vy_est", "final_velocity_information")
+              "dt_used", "final_target_vx_est", "final_target_vy_est", "final_velocity_information",
+              "capture_time", "capture_status")
 N_MET = len(MET_FIELDS)
 (MET_SETTLE_TIME, MET_FINAL_RADIUS_ERROR, MET_FINAL_REDUCED_DISTANCE, MET_FINAL_ERR_NORM, MET_MAX_ABS_U,
  MET_SIGN_CHANGES, MET_SATURATED_TIME, MET_EFFORT, MET_DROPPED, MET_OUTLIERS, MET_STEADY_MEAN, MET_STEADY_MAX,
- MET_T_END, MET_MAX_STIFFNESS_DT, MET_DT_USED, MET_VX_EST, MET_VY_EST, MET_VINFO) = range(N_MET)
+ MET_T_END, MET_MAX_STIFFNESS_DT, MET_DT_USED, MET_VX_EST, MET_VY_EST, MET_VINFO, MET_CAPTURE_TIME,
+ MET_CAPTURE_STATUS) = range(N_MET)
+#: the metrics of the second band (``RunArgs.capture_tol``): a simulation's dataset leaves them out
+#: (it tracks one tolerance, ``run.tolerance``; with ``capture_tol = tol`` they repeat ``settle_time``
+#: and the status)
+CAPTURE_FIELDS = ("capture_time", "capture_status")
 
 #: runs integrated side by side by one thread: a group's active runs sit in lanes, the time loop is
 #: outside and the loop over lanes inside, so that the compiler vectorises across runs
@@ -104,10 +113,11 @@ GROUP_MAX = 1024
 # The lane's bookkeeping (integers held as floats, exact), then the parameter rows, then the
 # state-sized blocks (the state, the state at the start of the step, the RK4 stages k1..k3 and the
 # state a stage is evaluated at: each ``width`` rows, see :func:`state_row`), then the latency ring.
+# R_LAST_OUT / R_LAST_OUT_CAP: the last time outside the band of ``tol`` / ``capture_tol``.
 (R_SHELD, R_GX, R_GY, R_LAST_OUT, R_SIGN_PREV, R_NSIGN, R_SAT, R_EFFORT, R_MAXU, R_NDROP, R_NOUT, R_WSUM,
  R_WMAX, R_WN, R_U, R_XT, R_YT, R_RHO2, R_RUN, R_STEP, R_NEXT_TICK, R_NEXT_REC, R_REC, R_TICK, R_CODE,
- R_FLAG, R_LAM, R_UHELD, R_NEXT_G) = range(29)
-R_VEH = R_NEXT_G + 1
+ R_FLAG, R_LAM, R_UHELD, R_NEXT_G, R_LAST_OUT_CAP) = range(30)
+R_VEH = R_LAST_OUT_CAP + 1
 R_TP = R_VEH + vehicle.N_PARAMS
 R_WIND = R_TP + targets.N_PARAMS
 R_SP = R_WIND + wind_model.N_PARAMS
@@ -167,17 +177,22 @@ class RunArgs(NamedTuple):
     tick: int  #: the discrete clock, in steps
     stride: int  #: the recording stride, in steps
     tol: float  #: convergence: ``|ρ - 1| ≤ tol`` on the loiter side ...
+    #: a second band watched in the same flight (the metrics ``capture_time``, ``capture_status``;
+    #: ``tol`` when there is none): the same test as ``tol``'s. The flight does not depend on either
+    #: band unless ``early_stop``, which ends a run at ``tol``'s hold only: the second band's results
+    #: are then those of the run as flown, not of a flight stopped at its own hold
+    capture_tol: float
     hold: float  #: ... held for this long
     window_start: float  #: the start of the steady-state window
     div_radius: float
-    early_stop: bool  #: end converged runs
+    early_stop: bool  #: end converged runs (at ``tol``'s band)
 
 
 def run_args(y0, run_ids, seed, veh, tk, tp, wk, wind, sp, ek, ep, lk, lp, sigma, dt, n_steps, tick, stride, tol,
-             hold, window_start, div_radius, early_stop) -> RunArgs:
-    """:class:`RunArgs` with every field cast to the type the compiled kernels are keyed on; a
-    ``ValueError`` if a wind row's kind (column :data:`loiter.wind.I_KIND`) is not ``wk`` (the
-    kernels fly the batch's ``wk``)."""
+             hold, window_start, div_radius, early_stop, capture_tol=None) -> RunArgs:
+    """:class:`RunArgs` with every field cast to the type the compiled kernels are keyed on
+    (``capture_tol`` None: ``tol``); a ``ValueError`` if a wind row's kind (column
+    :data:`loiter.wind.I_KIND`) is not ``wk`` (the kernels fly the batch's ``wk``)."""
     y0 = np.ascontiguousarray(y0, dtype=np.float64)
     rows = [np.ascontiguousarray(r, dtype=np.float64) for r in (veh, tp, wind, sp, ep, lp)]
     for r in rows:
@@ -190,4 +205,5 @@ def run_args(y0, run_ids, seed, veh, tk, tp, wk, wind, sp, ek, ep, lk, lp, sigma
                          f"(column wind.I_KIND holds {sorted(set(kinds.tolist()))})")
     return RunArgs(y0, np.ascontiguousarray(run_ids, dtype=np.int64), np.uint64(seed), veh, int(tk), tp, int(wk),
                    wind, sp, int(ek), ep, int(lk), lp, float(sigma), float(dt), int(n_steps), int(tick), int(stride),
-                   float(tol), float(hold), float(window_start), float(div_radius), bool(early_stop))
+                   float(tol), float(tol if capture_tol is None else capture_tol), float(hold), float(window_start),
+                   float(div_radius), bool(early_stop))
