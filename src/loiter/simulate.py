@@ -181,6 +181,8 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     for b, fl in zip(bands, flagged):
         fl = fl[b.outcome(fl)[0] != engine.STEP_UNSTABLE]
         b.flag(fl)
+        if not capture:  # the second band is the first (capture_tol = tol): flagged with it
+            met[fl, j_status], met[fl, j_time] = engine.NOT_STEP_CONVERGED, math.nan
         if fl.size:
             log.warning("%s%d of %d runs of a discontinuous component are not step-converged%s down to dt / %d "
                         "(status not_step_converged, no settle time)", head, fl.size, status.size, b.label,
