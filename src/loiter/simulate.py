@@ -131,7 +131,8 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     keeps the results of the step it accepted — the first band (``status`` and every metric but the
     second band's, and ``arrays``) and the second band (its two metrics) each as if the flight had
     watched that band alone (a flight does not depend on the band it watches unless it stops early);
-    ``not_step_converged`` is given per band."""
+    ``not_step_converged`` is given per band. Without ``capture`` the second band's metrics are the
+    first band's (``capture_tol = tol``): they follow it, flag included."""
     if not discontinuous(pre) or MAX_REFINEMENTS <= 0:
         return
     sample = pre.stride * pre.dt * (1 + 1e-9)
