@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.util
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -73,7 +74,59 @@ def _defer_dask_array_import() -> None:
     cache["dask"] = _LazyDask()
 
 
+def _defer_dask_import() -> None:
+    """Let xarray wrap and index numpy arrays without importing dask at all.
+
+    Besides its cached dask.array check (above), xarray asks of every array it wraps whether it is
+    a dask collection (``xarray.namedarray.utils.is_dask_collection``), and its answer imports the
+    ``dask`` package first (0.25 s of CPU: dask's own imports, jinja2 and yaml among them). By
+    dask's definition of a collection (an object with a callable ``__dask_graph__`` that is not a
+    class; ``dask.base.is_dask_collection``, whose first test this is) the answer for anything else
+    is no whatever dask would say, so only such objects are passed on to xarray's own check."""
+    try:
+        from xarray.namedarray import utils
+    except ImportError:  # pragma: no cover - another layout of xarray: its own answer
+        return
+    ask = getattr(utils, "is_dask_collection", None)
+    if ask is None or getattr(ask, "_loiter_deferred", False):
+        return
+
+    def is_dask_collection(x) -> bool:
+        if isinstance(x, type) or not callable(getattr(x, "__dask_graph__", None)):
+            return False
+        return ask(x)
+
+    is_dask_collection._loiter_deferred = True
+    is_dask_collection.__doc__ = ask.__doc__
+    utils.is_dask_collection = is_dask_collection
+
+
 _defer_dask_array_import()
+_defer_dask_import()
+
+
+@contextmanager
+def _as_if_without_dask():
+    """While the block runs, ``import dask`` (and ``distributed``) fails, as if dask were not
+    installed — when dask is not imported yet, so that no dask array can be in a dataset.
+
+    xarray's netCDF writer asks dask which scheduler is active (whether to close the file between
+    chunked writes, which lock to take) even for a dataset of numpy arrays, and dask's answer
+    imports ``distributed`` to look for a client: 0.5 s of CPU, more than the write. Without dask
+    xarray writes such a dataset the same way (the same bytes; ``tests/test_startup_imports.py``).
+    An ``import dask`` in another thread during the block fails too."""
+    if "dask" in sys.modules:
+        yield
+        return
+    blocked = [name for name in ("dask", "distributed") if name not in sys.modules]
+    for name in blocked:
+        sys.modules[name] = None  # the import system's "not available" (ModuleNotFoundError)
+    try:
+        yield
+    finally:
+        for name in blocked:
+            if name in sys.modules and sys.modules[name] is None:
+                del sys.modules[name]
 
 _MET_UNITS = {"settle_time": ("s", "time"), "final_radius_error": ("m", "length"),
               "final_reduced_distance": ("R", None), "final_err_norm": ("1", None),
@@ -179,7 +232,11 @@ def status_names(ds: xr.Dataset) -> list[str]:
 
 def write_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
     """Write ``ds`` to ``path`` atomically (:func:`loiter._io.atomic_write`)."""
-    return atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4"))
+    def write(tmp):
+        with _as_if_without_dask():
+            ds.to_netcdf(tmp, engine="netcdf4")
+
+    return atomic_write(path, write)
 
 
 def open_result(path: str | Path) -> xr.Dataset:
