@@ -18,8 +18,12 @@ from __future__ import annotations
 import hashlib
 import inspect
 import os
+import sys
 import sysconfig
 import types
+from contextlib import contextmanager
+from importlib.machinery import EXTENSION_SUFFIXES, ExtensionFileLoader, FileFinder
+from importlib.util import module_from_spec
 from pathlib import Path
 
 import numba
@@ -144,6 +148,66 @@ def _prefer_512_bit_vectors() -> None:
 
 
 _prefer_512_bit_vectors()
+
+
+@contextmanager
+def _cython_blas_alone():
+    """``scipy.linalg.cython_blas`` importable without importing ``scipy.linalg`` while the block
+    runs (and not afterwards), when ``scipy.linalg`` is not imported yet.
+
+    The extension module is loaded from its file under its own name, as the import system would
+    load it, but without running ``scipy/linalg/__init__.py`` first (0.35 s of CPU: all of
+    scipy.linalg, and numpy.testing under scipy's array-API layer); it needs nothing of it. Taken
+    out of ``sys.modules`` again afterwards, a later ``import scipy.linalg`` imports it the usual
+    way (the same module object: an extension module is initialised once per process). Where it
+    cannot be found so, nothing is done: numba then imports it the usual way.
+    """
+    name = "scipy.linalg.cython_blas"
+    module = None
+    if "scipy.linalg" not in sys.modules and name not in sys.modules:
+        try:
+            import scipy  # numba imports it anyway (its dependency check)
+
+            folder = os.path.join(os.path.dirname(scipy.__file__), "linalg")
+            spec = FileFinder(folder, (ExtensionFileLoader, EXTENSION_SUFFIXES)).find_spec(name)
+            if spec is not None:
+                module = module_from_spec(spec)
+                sys.modules[name] = module
+                spec.loader.exec_module(module)
+        except Exception:  # noqa: BLE001 - then the usual import, in numba
+            sys.modules.pop(name, None)
+            module = None
+    try:
+        yield
+    finally:
+        if module is not None and sys.modules.get(name) is module:
+            parent = sys.modules.get("scipy.linalg")
+            if parent is None:
+                del sys.modules[name]
+            elif not hasattr(parent, "cython_blas"):  # imported meanwhile: as the import system leaves it
+                parent.cython_blas = module
+
+
+def _set_up_target_without_scipy_linalg() -> None:
+    """numba sets its CPU target up at the first compiled call, even one loaded from the disk cache
+    (``BaseContext.refresh``: its typing and lowering registries); one of the modules it imports
+    then checks that BLAS is there by importing ``scipy.linalg.cython_blas``, which imports all of
+    ``scipy.linalg`` — a seventh of a warm ``loiter simulate`` (``benchmarks/startup.py
+    --phases``). This makes the first set-up run inside :func:`_cython_blas_alone` (the same check,
+    the same answer), once; later calls are numba's own."""
+    from numba.core.registry import cpu_target
+
+    ctx = cpu_target.target_context  # after the CPU configuration above: it creates the code generator
+
+    def refresh():
+        del ctx.refresh  # numba's own method from now on
+        with _cython_blas_alone():
+            ctx.refresh()
+
+    ctx.refresh = refresh
+
+
+_set_up_target_without_scipy_linalg()
 
 from ._kernels import install_compile_notice  # after numba's configuration above
 
