@@ -192,7 +192,7 @@ def _set_up_target_without_scipy_linalg() -> None:
     """numba sets its CPU target up at the first compiled call, even one loaded from the disk cache
     (``BaseContext.refresh``: its typing and lowering registries); one of the modules it imports
     then checks that BLAS is there by importing ``scipy.linalg.cython_blas``, which imports all of
-    ``scipy.linalg`` — a seventh of a warm ``loiter simulate`` (``benchmarks/startup.py
+    ``scipy.linalg``: 0.35 s of CPU of a warm ``loiter simulate`` (``benchmarks/startup.py
     --phases``). This makes the first set-up run inside :func:`_cython_blas_alone` (the same check,
     the same answer), once; later calls are numba's own."""
     from numba.core.registry import cpu_target

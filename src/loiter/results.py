@@ -114,7 +114,9 @@ def _as_if_without_dask():
     chunked writes, which lock to take) even for a dataset of numpy arrays, and dask's answer
     imports ``distributed`` to look for a client: 0.5 s of CPU, more than the write. Without dask
     xarray writes such a dataset the same way (the same bytes; ``tests/test_startup_imports.py``).
-    An ``import dask`` in another thread during the block fails too."""
+    An ``import dask`` in another thread during the block fails too, and a module imported for the
+    first time in the block would find no dask: :func:`write_netcdf` imports the engine's library
+    before it (xarray looks for dask inside its functions only)."""
     if "dask" in sys.modules:
         yield
         return
@@ -127,6 +129,7 @@ def _as_if_without_dask():
         for name in blocked:
             if name in sys.modules and sys.modules[name] is None:
                 del sys.modules[name]
+
 
 _MET_UNITS = {"settle_time": ("s", "time"), "final_radius_error": ("m", "length"),
               "final_reduced_distance": ("R", None), "final_err_norm": ("1", None),
@@ -232,6 +235,8 @@ def status_names(ds: xr.Dataset) -> list[str]:
 
 def write_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
     """Write ``ds`` to ``path`` atomically (:func:`loiter._io.atomic_write`)."""
+    import netCDF4  # noqa: F401 -- the engine's library, imported before the block (nothing is imported in it)
+
     def write(tmp):
         with _as_if_without_dask():
             ds.to_netcdf(tmp, engine="netcdf4")
