@@ -277,10 +277,9 @@ def compile_in_background(tk: int, ek: int, lk: int, args: tuple, width: int | N
     lk``, wind field ``wk``) for ``args``' types into the disk cache — once per kinds and process,
     and only while no other runs (a lock file in the cache folder holds its pid). Returns the
     process, or None when none was started."""
-    from .engine.kernels import DEFAULT_WIDTH
-    from .wind import STEADY
+    from .engine.kernels import fixed_key
 
-    key = (int(tk), int(ek), int(lk), DEFAULT_WIDTH if width is None else int(width), STEADY if wk is None else int(wk))
+    key = fixed_key(tk, ek, lk, width, wk)
     if not background_enabled() or key in _BACKGROUND:
         return None
     from . import engine

@@ -99,6 +99,14 @@ def kernel(tk: int, ek: int, lk: int, work: float, fixed_kinds: bool | None = No
     return kernel_for(tk, ek, lk, width, wk) if fixed_kinds else generic_kernel(width)
 
 
+def fixed_key(tk: int, ek: int, lk: int, width: int | None = None, wk: int | None = None) -> tuple:
+    """The key of the fixed-kinds kernel for these kinds: ``(tk, ek, lk, width, wk)``, the state
+    width by default the built-in observers', the wind field by default the steady wind (what
+    :func:`kernel_for` compiles and what a background compile, :mod:`loiter._kernels`, asks for)."""
+    return (int(tk), int(ek), int(lk), DEFAULT_WIDTH if width is None else int(width),
+            STEADY if wk is None else int(wk))
+
+
 def kernel_for(tk: int, ek: int, lk: int, width: int | None = None, wk: int | None = None):
     """:func:`run_batch` compiled for these component kinds — target ``tk``, observer ``ek``, law
     ``lk`` and wind field ``wk`` (:class:`.layout.RunArgs`; default the steady wind) — and state
@@ -110,8 +118,7 @@ def kernel_for(tk: int, ek: int, lk: int, width: int | None = None, wk: int | No
     loop runs several times faster this way. Each combination is compiled once and cached on disk;
     :func:`run_batch` itself serves every combination from one compilation.
     """
-    key = (int(tk), int(ek), int(lk), DEFAULT_WIDTH if width is None else int(width),
-           STEADY if wk is None else int(wk))
+    key = fixed_key(tk, ek, lk, width, wk)
     if key not in _FIXED_KINDS:
         _FIXED_KINDS[key] = _compile_fixed(*key)
     return _FIXED_KINDS[key]
@@ -237,8 +244,7 @@ def custom_kernel(law_fn, tk: int, ek: int, compiled: bool = True, width: int | 
     deriv = rebind(derivative, custom_law, law_fn, compiled)
     if group is run_group or deriv is derivative:
         raise RuntimeError("the custom-law placeholder is not on the engine's call path")
-    width = DEFAULT_WIDTH if width is None else int(width)
+    key = fixed_key(tk, ek, CUSTOM, width, wk)
     if compiled:
-        return _compile_fixed(int(tk), int(ek), CUSTOM, width, STEADY if wk is None else int(wk),
-                              {"run_group": group}), deriv
-    return _rebound(generic_kernel(width), {"run_group": group, "prange": range}, False), deriv
+        return _compile_fixed(*key, {"run_group": group}), deriv
+    return _rebound(generic_kernel(key[3]), {"run_group": group, "prange": range}, False), deriv
