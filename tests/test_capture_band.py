@@ -62,10 +62,10 @@ def _refine(table, bands, capture):
 
 TABLE = [  # per run, per level: (settle time at tol, settle time at capture_tol) in samples
     [(10.0, 5.0), (10.4, 9.0), (10.2, 12.0), (10.0, 12.3), (10.0, 12.0)],    # tol at dt, capture at dt/4
-    [(10.0, 5.0), (20.0, 5.5), (25.0, 7.0), (25.4, 7.0), (25.0, 7.0)],       # tol at dt/4, capture at dt
+    [(10.0, 5.0), (20.0, 5.5), (25.0, 7.0), (25.4, 7.0), (25.0, 7.0)],       # tol at dt/4, capture at dt/4 (dt ~ dt/2 by chance)
     [(10.0, 5.0), (20.0, 7.0), (30.0, 7.2), (40.0, 7.0), (50.0, 7.0)],       # tol flagged, capture at dt/2
     [(10.0, 5.0), (10.0, 7.0), (10.0, 9.0), (10.0, 11.0), (10.0, 13.0)],     # tol at dt, capture flagged
-    [(None, 4.0), (None, 4.0), (8.0, 4.0), (8.0, 4.0), (8.0, 4.0)],          # both at dt (tol: both not converged)
+    [(None, 4.0), (None, 4.0), (8.0, 4.0), (8.0, 4.0), (8.0, 4.0)],          # tol at dt/4 (not converged at dt, dt/2 by chance), capture at dt
     [(None, 3.0), (12.0, None), (12.3, 3.0), (12.0, 3.0), (12.0, 3.0)],      # tol at dt/2, capture at dt/4
 ]
 
@@ -85,18 +85,18 @@ def test_each_band_keeps_the_results_it_would_get_alone():
     np.testing.assert_array_equal(met[:, J_CAP], met_c[:, J_SETTLE])
     # what that is, spelled out
     levels = np.rint(np.log2(simulate_mod.Prepared(SLIDING).dt / met[:, J_DT])).astype(int)
-    np.testing.assert_array_equal(levels, [0, 2, 4, 0, 0, 1])
-    np.testing.assert_array_equal(met[:, J_MARK], [0, 2, 4, 0, 0, 1])  # every other metric from that level
+    np.testing.assert_array_equal(levels, [0, 2, 4, 0, 2, 1])
+    np.testing.assert_array_equal(met[:, J_MARK], [0, 2, 4, 0, 2, 1])  # every other metric from that level
     np.testing.assert_array_equal(status, [engine.CONVERGED, engine.CONVERGED, engine.NOT_STEP_CONVERGED,
-                                           engine.CONVERGED, engine.NOT_CONVERGED, engine.CONVERGED])
+                                           engine.CONVERGED, engine.CONVERGED, engine.CONVERGED])
     np.testing.assert_array_equal(met[:, J_CAP_STATUS], [engine.CONVERGED, engine.CONVERGED, engine.CONVERGED,
                                                          engine.NOT_STEP_CONVERGED, engine.CONVERGED,
                                                          engine.CONVERGED])
     sample = simulate_mod.Prepared(SLIDING).stride * simulate_mod.Prepared(SLIDING).dt
-    np.testing.assert_allclose(met[[0, 1, 2, 4, 5], J_CAP] / sample, [12.0, 5.0, 7.0, 4.0, 3.0])
+    np.testing.assert_allclose(met[[0, 1, 2, 4, 5], J_CAP] / sample, [12.0, 7.0, 7.0, 4.0, 3.0])
     assert math.isnan(met[2, J_SETTLE]) and math.isnan(met[3, J_CAP])
     # the flights: a run is flown while either band waits, once per level for both
-    assert calls == [(1, [0, 1, 2, 3, 4, 5]), (2, [0, 1, 2, 3, 5]), (3, [0, 1, 2, 3, 5]), (4, [2, 3])]
+    assert calls == [(k, [0, 1, 2, 3, 4, 5]) for k in (1, 2, 3, 4)]
     flown = sum(len(ids) for _, ids in calls)
     assert flown < sum(len(ids) for _, ids in calls_t) + sum(len(ids) for _, ids in calls_c)
 
@@ -105,7 +105,7 @@ def test_without_the_second_band_the_refinement_is_the_one_band_policy():
     """``capture=False``: the first band owns every metric (the second band's columns follow the
     flight the first band keeps), as before the second band existed."""
     met, status, calls = _refine(TABLE, (0,), capture=False)
-    assert calls == [(1, [0, 1, 2, 3, 4, 5]), (2, [1, 2, 5]), (3, [1, 2]), (4, [2])]
+    assert calls == [(1, [0, 1, 2, 3, 4, 5]), (2, [0, 1, 2, 3, 4, 5]), (3, [1, 2, 4, 5]), (4, [1, 2, 4])]
     assert status[2] == engine.NOT_STEP_CONVERGED  # flagged: the second band too
     np.testing.assert_array_equal(met[:, J_CAP_STATUS], status)
     np.testing.assert_array_equal(met[:, J_CAP], met[:, J_SETTLE])

@@ -362,7 +362,8 @@ def _circling_flight(theta: float, a_max: float = 0.1, floor: float = 1e-3):
 
 def _documented_t50(scenario: str) -> dict:
     """``{(law, observer): t50 of the 5 % band [s] (inf: not reached)}`` of a scenario's section of
-    docs/compare.md's measured table (asserted whole by tests/test_compare.py, slow)."""
+    docs/compare.md's measured table (asserted whole by tests/test_compare.py, slow); a cell none of
+    whose runs has a step-converged outcome (t50 n/a) is left out."""
     from pathlib import Path
 
     doc = (Path(__file__).resolve().parents[1] / "docs" / "compare.md").read_text()
@@ -372,7 +373,8 @@ def _documented_t50(scenario: str) -> dict:
     for line in doc[i:j if j > 0 else None].splitlines():
         if line.startswith("| ") and not line.startswith("| law"):
             c = [x.strip() for x in line.strip("|").split("|")]
-            out[(c[0], c[1])] = math.inf if c[3] == "—" else float(c[3])
+            if c[3] != "n/a":  # n/a: no run with a step-converged outcome (docs/theory.md §6.1), no t50
+                out[(c[0], c[1])] = math.inf if c[3] == "—" else float(c[3])
     return out
 
 
@@ -398,7 +400,7 @@ def test_time_to_the_band_against_the_best_range_only_baseline():
     # time_optimal behind the observer: faster with the exact range, slower with the sensor
     assert [_documented_t50(s)[("time_optimal", "moving_target")] for s in
             ("target-0.1", "target-0.2", "target-0.3", "target-0.1-sensor", "target-0.2-sensor", "target-0.3-sensor",
-             "wind-0.2-sensor")] == [147.0, 150.0, 145.0, 196.0, 191.0, 180.0, 191.0]
+             "wind-0.2-sensor")] == [148.0, 150.0, 155.0, 178.0, 196.0, 170.0, 196.0]
     # a fixed target: the observer's transient against the fixed-target observers' best
     for scenario, (mine, best) in {"far": (154.0, 78.0), "range-sensor": (163.0, 81.0)}.items():
         t = _documented_t50(scenario)

@@ -99,7 +99,7 @@ def _agree_runs(status_a, status_b, settle_a, settle_b, sample, label=""):
 def _agree_or_flagged(status_a, status_b, settle_a, settle_b, sample, label=""):
     """:func:`_agree_runs` for the runs of a discontinuous component: every run either agrees (the
     same status, settle times both NaN or within one recording sample) or is flagged
-    ``not_step_converged`` at one of the two steps (the engine's refinement found no two successive
+    ``not_step_converged`` at one of the two steps (the engine's refinement found no three successive
     steps that agree, down to its cap; docs/theory.md §6.1). Returns the flagged runs' mask."""
     flagged = (status_a == engine.NOT_STEP_CONVERGED) | (status_b == engine.NOT_STEP_CONVERGED)
     ok = ~flagged
@@ -338,19 +338,17 @@ _SWITCHING_OBSERVERS = ("differentiator",)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured on the refined engine, the 168 cells with a discontinuous "
-                                       "component flown at dt and at dt/2 (each refined): 2 runs of the exact "
-                                       "time-optimal law behind the moving-target observer (two scenarios with "
-                                       "the same relative motion) settle 119.7 s and 128.4 s, both unflagged: "
-                                       "a run accepted at one step is refined from the finer start to another "
-                                       "plateau (docs/theory.md §6.1)")
 def test_compare_quick_is_step_converged(half_step):
     """`loiter compare --quick` (2 starts per cell of suites/compare.toml): at dt and dt/2 every run
     has the same status and its settle time within one recording sample (0.25 s), or is flagged
     ``not_step_converged`` — and only the runs of a discontinuous law or observer are flagged.
     (Flown at fixed steps, without the refinement: 20 settle times differed by more than 0.5 s,
     all of a discontinuous component: the bang-bang sliding mode law 14, the exact time-optimal
-    law 4, the super-twisting differentiator under sliding_mode_bl 2; docs/theory.md §6.1.)"""
+    law 4, the super-twisting differentiator under sliding_mode_bl 2; docs/theory.md §6.1. With a
+    run accepted after one agreement, 2 runs of the exact time-optimal law behind the moving-target
+    observer were accepted at dt, where dt and dt/2 agreed by chance, and at dt/2 went on to another
+    plateau: 119.7 s against 128.4 s; the refinement now accepts after two agreements in a row.)
+    The same for the capture band (20 %), which the same flights refine on their own."""
     from loiter.analysis.compare_suite import _load, default_suite_path
 
     a, b = _compare_quick(half_step)
@@ -365,6 +363,11 @@ def test_compare_quick_is_step_converged(half_step):
     for ds in (a, b):  # a smooth law's run is never flagged or refined
         st = ds["status"].values.ravel()
         assert not np.any((st == engine.NOT_STEP_CONVERGED) & ~switching)
+    # the capture band (20 %), refined on its own in the same flights: the same
+    flagged = _agree_or_flagged(a["capture_status"].values.ravel(), b["capture_status"].values.ravel(),
+                                a["capture_time"].values.ravel(), b["capture_time"].values.ravel(), sample,
+                                "compare capture")
+    assert not np.any(flagged & ~switching)
 
 
 def test_the_compare_suites_ekf_run_converges_at_every_step(half_step):

@@ -55,36 +55,46 @@ def _policy(table, start=None):
     return pre, met, status, calls
 
 
-def test_the_policy_keeps_the_coarser_step_of_the_first_agreeing_pair_and_flags_at_the_cap():
+def test_the_policy_keeps_the_coarsest_step_of_two_agreements_in_a_row_and_flags_at_the_cap():
     table = [
-        [10.0, 10.6, 30.0, 30.0, 30.0],  # dt and dt/2 agree: kept at dt (bitwise the run at dt)
-        [10.0, 20.0, 25.0, 25.4, 25.9],  # dt/4 and dt/8 agree: the run at dt/4
+        [10.0, 10.6, 30.0, 30.0, 30.0],  # dt and dt/2 agree by chance, dt/4 does not: the plateau at dt/4
+        [10.0, 20.0, 25.0, 25.4, 25.9],  # dt/4, dt/8 and dt/16 agree: the run at dt/4
         [10.0, 20.0, 30.0, 40.0, 50.0],  # never: flagged at dt/16
-        [None, None, 5.0, 5.0, 5.0],     # not converged at dt and dt/2: agree (both without a settle time)
-        [None, 7.0, 7.2, 7.0, 7.0],      # the status differs at dt: dt/2 and dt/4 agree
-        [10.0, 10.0, 10.0, 10.0, None],  # agrees at once (the finer steps are not flown)
+        [None, None, 5.0, 5.0, 5.0],     # not converged at dt and dt/2 (they agree), converged from dt/4 on
+        [None, 7.0, 7.2, 7.0, 7.0],      # the status differs at dt: dt/2, dt/4 and dt/8 agree
+        [10.0, 10.0, 10.0, 10.0, None],  # agrees at once (dt/8 and dt/16 are not flown)
+        [10.0, 20.0, 30.0, 40.0, 40.2],  # one agreement only, at the cap: flagged
     ]
     pre, met, status, calls = _policy(table)
     levels = np.rint(np.log2(pre.dt / met[:, J_DT])).astype(int)
-    np.testing.assert_array_equal(levels, [0, 2, 4, 0, 1, 0])
-    np.testing.assert_array_equal(status, [engine.CONVERGED, engine.CONVERGED, engine.NOT_STEP_CONVERGED,
-                                           engine.NOT_CONVERGED, engine.CONVERGED, engine.CONVERGED])
+    np.testing.assert_array_equal(levels, [2, 2, 4, 2, 1, 0, 4])
+    C, NSC = engine.CONVERGED, engine.NOT_STEP_CONVERGED
+    np.testing.assert_array_equal(status, [C, C, NSC, C, C, C, NSC])
     sample = pre.stride * pre.dt
-    np.testing.assert_allclose(met[[0, 1, 4, 5], J_SETTLE] / sample, [10.0, 25.0, 7.0, 10.0])
-    assert math.isnan(met[2, J_SETTLE]) and math.isnan(met[3, J_SETTLE])
-    # each level is flown only for the runs still disagreeing
-    assert calls == [(1, [0, 1, 2, 3, 4, 5]), (2, [1, 2, 4]), (3, [1, 2]), (4, [2])]
+    np.testing.assert_allclose(met[[0, 1, 3, 4, 5], J_SETTLE] / sample, [30.0, 25.0, 5.0, 7.0, 10.0])
+    assert math.isnan(met[2, J_SETTLE]) and math.isnan(met[6, J_SETTLE])
+    # each level is flown only for the runs not accepted yet
+    assert calls == [(1, [0, 1, 2, 3, 4, 5, 6]), (2, [0, 1, 2, 3, 4, 5, 6]), (3, [0, 1, 2, 3, 4, 6]),
+                     (4, [0, 1, 2, 3, 6])]
 
 
-def test_a_run_the_step_check_took_to_the_cap_is_compared_once_more():
-    """A run re-run for its stiffness down to dt/16 is compared with dt/32 (kept at dt/16 if they
-    agree, flagged if not); one at dt/4 is refined as any other, down to dt/16."""
-    table = [[None] * 4 + [40.0, 40.3], [None] * 4 + [40.0, 45.0], [None, None, 12.0, 14.0, 14.2, None]]
+def test_a_disagreement_between_two_agreements_starts_the_count_again():
+    """dt ~ dt/2, dt/2 ≁ dt/4, dt/4 ~ dt/8 ~ dt/16: the first agreement does not count."""
+    pre, met, status, calls = _policy([[10.0, 10.5, 14.0, 14.5, 14.2]])
+    assert round(math.log2(pre.dt / met[0, J_DT])) == 2 and status[0] == engine.CONVERGED
+    assert met[0, J_SETTLE] / (pre.stride * pre.dt) == pytest.approx(14.0)
+
+
+def test_a_run_the_step_check_took_to_the_cap_is_compared_twice_more():
+    """A run re-run for its stiffness down to dt/16 is compared with dt/32 and dt/64 (kept at dt/16
+    if both agree, flagged if not); one at dt/4 is refined as any other, down to dt/16."""
+    table = [[None] * 4 + [40.0, 40.3, 40.1], [None] * 4 + [40.0, 45.0, 45.2],
+             [None, None, 12.0, 12.5, 12.3, None, None]]
     pre, met, status, calls = _policy(table, start=[4, 4, 2])
     levels = np.rint(np.log2(pre.dt / met[:, J_DT])).astype(int)
-    np.testing.assert_array_equal(levels, [4, 5, 3])
+    np.testing.assert_array_equal(levels, [4, 6, 2])
     np.testing.assert_array_equal(status, [engine.CONVERGED, engine.NOT_STEP_CONVERGED, engine.CONVERGED])
-    assert calls == [(3, [2]), (5, [0, 1]), (4, [2])]
+    assert calls == [(3, [2]), (5, [0, 1]), (4, [2]), (6, [0, 1])]
 
 
 def test_a_continuous_law_is_not_refined():

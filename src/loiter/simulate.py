@@ -57,7 +57,7 @@ def rerun_step_unstable(pre: "Prepared", status: np.ndarray, run: Callable, what
     log.warning("%s and were re-run with a smaller step (down to dt / %d)%s", head, 2**k, left)
 
 
-#: how many times the runs of a discontinuous component are flown again at half the step until two
+#: how many times the runs of a discontinuous component are flown again at half the step until three
 #: successive steps agree (:func:`refine_discontinuous`; down to run.dt / 2**4)
 MAX_REFINEMENTS = 4
 
@@ -85,6 +85,7 @@ class _Band:
         self.cols = np.asarray(cols)
         self.arrays = ((status,) if j_status is None else ()) + tuple(arrays)
         self.label = "" if j_status is None else f" ({engine.MET_FIELDS[j_settle]})"
+        self.held = None
 
     def outcome(self, ids):
         """``(status, settle time)`` of the runs ``ids`` (copies)."""
@@ -98,6 +99,18 @@ class _Band:
         self.met[np.ix_(ids[sel], self.cols)] = saved[0][sel]
         for a, k in zip(self.arrays, saved[1:]):
             a[ids[sel]] = k[sel]
+
+    def hold(self, ids, saved, sel):
+        """Keep the results ``saved`` of the runs ``ids[sel]`` aside (the candidate of :meth:`recall`)."""
+        if self.held is None:
+            self.held = [np.empty_like(self.met[:, self.cols])] + [np.empty_like(a) for a in self.arrays]
+        for buf, k in zip(self.held, saved):
+            buf[ids[sel]] = k[sel]
+
+    def recall(self, ids):
+        """The results :meth:`hold` kept aside for the runs ``ids``, back in place."""
+        if ids.size:
+            self.restore(ids, [buf[ids] for buf in self.held], np.ones(ids.size, dtype=bool))
 
     def flag(self, ids):
         if self.j_status is None:
@@ -114,13 +127,17 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     A discontinuous law or observer has no eigenvalue for the step check, and where the exact loop
     switches or slides the step sets where the switch happens: its settle time is a function of
     the step. Each run (``met``, ``status``: the results at the step each run used) is flown again
-    at half its step; where the two agree — the same status and the settle times both absent or
-    within one recording sample (``run.stride · run.dt``) — the run keeps its result at the coarser
-    step (so that the run at half the step it records, ``dt_used``, agrees with it); otherwise the
-    run at half the step is compared with the run at a quarter, and so on, down to run.dt / 2**
-    :data:`MAX_REFINEMENTS` (a run the step check already re-ran down to that step: one halving
-    below its step). A run whose two finest steps still disagree keeps the finest step's
-    metrics and gets the status ``not_step_converged`` (and no settle time). ``run(p, ids)``
+    at half its step, and again at half that, until two successive comparisons agree — steps
+    ``h``, ``h/2`` and ``h/4`` with the same status and the settle times both absent or within one
+    recording sample (``run.stride · run.dt``) between ``h`` and ``h/2`` and between ``h/2`` and
+    ``h/4``. The run then keeps its result at ``h``, the coarsest of the three (so that the run at
+    half the step it records, ``dt_used``, agrees with it, and that run with the run at a quarter). One
+    agreement is not enough: two steps can agree by chance while the finer steps move on to
+    another value, and a run accepted that way disagrees with the same run started at half the
+    step. A disagreement starts the count again. The finest step is run.dt / 2**
+    :data:`MAX_REFINEMENTS` (a run the step check already re-ran down to that step or below: two
+    halvings below its step). A run not accepted by then keeps the finest step's metrics and gets
+    the status ``not_step_converged`` (and no settle time). ``run(p, ids)``
     integrates the runs ``ids`` with the :class:`Prepared` ``p`` into ``met``, ``status`` and
     ``arrays`` (other per-run arrays, e.g. the recording) in place. Nothing happens for runs of
     components that do not declare themselves discontinuous (:func:`discontinuous`).
@@ -143,14 +160,16 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
     if capture:
         bands.append(_Band(met, status, j_time, [j_time, j_status], j_status=j_status))
     level = _levels_of(pre, met)
-    # the finest step per run: run.dt / 2**MAX_REFINEMENTS, or one halving below the step a run already
-    # used (re-run for its stiffness down to the cap): every run is compared at least once
-    cap = np.maximum(MAX_REFINEMENTS, level + 1)
+    # the finest step per run: run.dt / 2**MAX_REFINEMENTS, or two halvings below the step a run
+    # already used (re-run for its stiffness down to the cap): every run is compared at least twice
+    cap = np.maximum(MAX_REFINEMENTS, level + 2)
     everyone = np.arange(status.size)
-    # per band: the runs whose two last steps have not agreed yet (a step_unstable run is not refined).
-    # The bands start at the same step and each waiting band moves on with every flight of the run, so
-    # a run's waiting bands are always at the run's one level
+    # per band: the runs not accepted yet (a step_unstable run is not refined), and the runs whose last
+    # two steps agreed once (``held``: the coarser step's results, the candidate, kept aside while the
+    # next step is flown). The bands start at the same step and a run is flown at the next step while
+    # any of its bands waits, so a run's waiting bands are always at the run's one level
     waiting = [b.outcome(everyone)[0] != engine.STEP_UNSTABLE for b in bands]
+    held = [np.zeros(status.size, dtype=bool) for _ in bands]
     n_refined = int(np.count_nonzero(np.logical_or.reduce(waiting)))
     flagged = [np.zeros(0, dtype=np.int64) for _ in bands]
     while (fly := np.flatnonzero(np.logical_or.reduce(waiting))).size:
@@ -161,17 +180,19 @@ def refine_discontinuous(pre: Prepared, met: np.ndarray, status: np.ndarray, run
             for _ in range(int(L) + 1):
                 p = p.halved()
             run(p, ids)
-            moved = np.zeros(ids.size, dtype=bool)
-            for b, ((st0, s0), saved), wait in zip(bands, keep, waiting):
+            for b, ((st0, s0), saved), wait, hold in zip(bands, keep, waiting, held):
                 st1, s1 = b.outcome(ids)
                 same = ((st0 == st1) & (st1 != engine.STEP_UNSTABLE)
                         & ((np.isnan(s0) & np.isnan(s1)) | (np.abs(s0 - s1) <= sample)))
-                w = wait[ids]
-                # agreed, or accepted before: the band keeps the coarser step's result
-                b.restore(ids, saved, same | ~w)
-                wait[ids[w & same]] = False
-                moved |= w & ~same
-            level[ids[moved]] = L + 1
+                w, h = wait[ids], hold[ids]
+                b.restore(ids, saved, ~w)  # accepted before: the band keeps its results
+                first, second = w & same & ~h, w & same & h
+                b.hold(ids, saved, first)  # one agreement: the coarser step's results are the candidate
+                b.recall(ids[second])  # two in a row: the candidate is accepted
+                wait[ids[second]] = False
+                hold[ids[first]] = True
+                hold[ids[w & ~same]] = False  # a disagreement: the agreement before it does not count
+            level[ids] = L + 1
         for k, wait in enumerate(waiting):
             out = np.flatnonzero(wait & (level >= cap))
             wait[out] = False

@@ -213,6 +213,9 @@ _SUMMARY_ATTRS = {
     "diverged": {"units": "1", "long_name": "fraction of runs diverged or non-finite"},
     "not_step_converged": {"units": "1", "long_name": "fraction of runs whose outcome is not step-converged "
                                                       "(status not_step_converged; neither converged nor failed)"},
+    "capture_not_step_converged": {"units": "1", "long_name": "fraction of runs whose outcome at the capture "
+                                                              "tolerance is not step-converged (capture_status "
+                                                              "not_step_converged; neither converged nor failed)"},
     "velocity_information": {"units": "1", "long_name": "median over runs of the final velocity information "
                                                         "(moving-target observers; NaN otherwise)"},
     "final_velocity_error": {"units": "m s-1", "long_name": "median over runs of the final target-velocity error "
@@ -254,6 +257,7 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
         "velocity_information": over("velocity_information", np.median),
         "final_velocity_error": over("final_velocity_error", np.median),
         "not_step_converged": float(np.mean(st == layout.NOT_STEP_CONVERGED)),
+        "capture_not_step_converged": float(np.mean(~cap_known)),
     }
 
 

@@ -18,7 +18,8 @@ __all__ = ["KEY_COLUMNS", "compare_document", "format_markdown", "to_dataframe",
 SUMMARY_FIELDS = ("failed", "settle_time_median", "settle_time_p90", "capture_failed",
                   "capture_time_median", "steady_mean_error", "steady_max_error", "steady_worst_error",
                   "u_rms_ratio", "saturated_fraction", "sign_changes_per_min", "diverged",
-                  "velocity_information", "final_velocity_error", "not_step_converged")
+                  "velocity_information", "final_velocity_error", "not_step_converged",
+                  "capture_not_step_converged")
 
 def _columns(ds: xr.Dataset) -> list[tuple[str, str]]:
     """``(summary field, column title)`` in table order (titles carry the tolerances)."""
@@ -86,7 +87,8 @@ def compare_document(ds: xr.Dataset) -> Document:
                        "(included in fail, left out of the other columns); (‡x): a fraction x of the runs, of a "
                        "discontinuous law or observer, whose status or settle time is not step-converged at "
                        "dt / 16 (status not_step_converged, docs/theory.md §6.1: counted neither in fail nor in "
-                       "t50/t90, kept in the other columns)."),
+                       "t50/t90, kept in the other columns); on the capture band's fail column, the same for "
+                       "that band (left out of its fail and t50)."),
     ]
     columns = tuple(KEY_COLUMNS) + tuple(t for _, t in cols)
     align = ("left",) * len(KEY_COLUMNS) + ("right",) * len(cols)
@@ -107,6 +109,10 @@ def compare_document(ds: xr.Dataset) -> Document:
             unresolved = float(ds["summary_not_step_converged"].values[i]) if "summary_not_step_converged" in ds else 0.0
             if unresolved > 0:
                 row[len(KEY_COLUMNS)] += f" (‡{unresolved:.2f})"
+            unresolved = (float(ds["summary_capture_not_step_converged"].values[i])
+                          if "summary_capture_not_step_converged" in ds else 0.0)
+            if unresolved > 0:  # the same for the capture band, on its fail column
+                row[len(KEY_COLUMNS) + [f for f, _ in cols].index("capture_failed")] += f" (‡{unresolved:.2f})"
             rows.append(tuple(row))
         blocks.append(Block("table", table=Table("", columns, tuple(rows), align)))
     blocks += _motion_blocks(ds)
