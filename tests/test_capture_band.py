@@ -56,7 +56,13 @@ def _refine(table, bands, capture):
     run, calls = _fake(pre, table, bands)
     run(pre, np.arange(n), met, status)
     calls.clear()
-    simulate_mod.refine_discontinuous(pre, met, status, lambda p, ids: run(p, ids, met, status), capture=capture)
+    # the made-up runs have five steps, dt .. dt/16: refined down to dt/16
+    default, simulate_mod.MAX_REFINEMENTS = simulate_mod.MAX_REFINEMENTS, 4
+    try:
+        simulate_mod.refine_discontinuous(pre, met, status, lambda p, ids: run(p, ids, met, status),
+                                          capture=capture)
+    finally:
+        simulate_mod.MAX_REFINEMENTS = default
     return met, status, calls
 
 

@@ -38,9 +38,9 @@ def _fake(pre, table):
     return run, calls
 
 
-def _policy(table, start=None):
-    """The policy on made-up runs; ``start[i]``: the level run ``i`` comes out of the first flight with
-    (a run the step check re-ran for its stiffness)."""
+def _policy(table, start=None, cap=4):
+    """The policy on made-up runs, refined down to dt / 2**cap; ``start[i]``: the level run ``i`` comes
+    out of the first flight with (a run the step check re-ran for its stiffness)."""
     pre = simulate_mod.Prepared(SLIDING)
     n = len(table)
     met, status = np.full((n, engine.N_MET), np.nan), np.zeros(n, np.int8)
@@ -51,8 +51,24 @@ def _policy(table, start=None):
             p = p.halved()
         run(p, np.array([i]), met, status)
     calls.clear()
-    simulate_mod.refine_discontinuous(pre, met, status, lambda p, ids: run(p, ids, met, status))
+    default, simulate_mod.MAX_REFINEMENTS = simulate_mod.MAX_REFINEMENTS, cap
+    try:
+        simulate_mod.refine_discontinuous(pre, met, status, lambda p, ids: run(p, ids, met, status))
+    finally:
+        simulate_mod.MAX_REFINEMENTS = default
     return pre, met, status, calls
+
+
+def test_the_default_cap_accepts_a_run_at_dt_8():
+    """The default refines down to dt/32, so that a run whose steps agree from dt/8 on (dt/8 ~ dt/16 ~
+    dt/32) is accepted at dt/8, the finest step one agreement could accept a run at with dt/16."""
+    assert simulate_mod.MAX_REFINEMENTS == 5
+    table = [[10.0, 20.0, 30.0, 40.0, 40.5, 40.2], [10.0, 20.0, 30.0, 40.0, 45.0, 45.2]]
+    pre, met, status, calls = _policy(table, cap=simulate_mod.MAX_REFINEMENTS)
+    np.testing.assert_array_equal(np.rint(np.log2(pre.dt / met[:, J_DT])).astype(int), [3, 5])
+    np.testing.assert_array_equal(status, [engine.CONVERGED, engine.NOT_STEP_CONVERGED])
+    assert met[0, J_SETTLE] / (pre.stride * pre.dt) == pytest.approx(40.0)
+    assert calls == [(k, [0, 1]) for k in range(1, 6)]
 
 
 def test_the_policy_keeps_the_coarsest_step_of_two_agreements_in_a_row_and_flags_at_the_cap():
@@ -86,8 +102,9 @@ def test_a_disagreement_between_two_agreements_starts_the_count_again():
 
 
 def test_a_run_the_step_check_took_to_the_cap_is_compared_twice_more():
-    """A run re-run for its stiffness down to dt/16 is compared with dt/32 and dt/64 (kept at dt/16
-    if both agree, flagged if not); one at dt/4 is refined as any other, down to dt/16."""
+    """(Refined down to dt/16.) A run re-run for its stiffness down to dt/16 is compared with dt/32
+    and dt/64 (kept at dt/16 if both agree, flagged if not); one at dt/4 is refined as any other,
+    down to dt/16."""
     table = [[None] * 4 + [40.0, 40.3, 40.1], [None] * 4 + [40.0, 45.0, 45.2],
              [None, None, 12.0, 12.5, 12.3, None, None]]
     pre, met, status, calls = _policy(table, start=[4, 4, 2])

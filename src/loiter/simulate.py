@@ -58,8 +58,9 @@ def rerun_step_unstable(pre: "Prepared", status: np.ndarray, run: Callable, what
 
 
 #: how many times the runs of a discontinuous component are flown again at half the step until three
-#: successive steps agree (:func:`refine_discontinuous`; down to run.dt / 2**4)
-MAX_REFINEMENTS = 4
+#: successive steps agree (:func:`refine_discontinuous`; down to run.dt / 2**5, so that a run can be
+#: accepted at run.dt / 8 at the finest: dt/8 ~ dt/16 ~ dt/32)
+MAX_REFINEMENTS = 5
 
 
 def discontinuous(pre: Prepared) -> bool:

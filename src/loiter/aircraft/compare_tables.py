@@ -72,7 +72,7 @@ def render_markdown(ds: xr.Dataset) -> str:
                  "(the aircraft) or left RK4's stability region even at dt/16 (the Dubins model's step check); "
                  "counted in fail, left out of the errors. (‡x): a fraction x of the Dubins runs of a discontinuous law "
                  "or observer whose settle time the engine's step refinement does not resolve to a recording sample "
-                 "down to dt/16 (docs/theory.md §6.1): neither converged nor failed, left out of t50.")
+                 "down to dt/32 (docs/theory.md §6.1): neither converged nor failed, left out of t50.")
     return "\n".join(lines)
 
 

@@ -85,8 +85,8 @@ def compare_document(ds: xr.Dataset) -> Document:
                        "rate; saturated: fraction of the time at the turn limit; sign ch./min: sign changes of "
                        "the turn command per minute; (†x): a fraction x of the runs diverged or became non-finite "
                        "(included in fail, left out of the other columns); (‡x): a fraction x of the runs, of a "
-                       "discontinuous law or observer, whose status or settle time is not step-converged at "
-                       "dt / 16 (status not_step_converged, docs/theory.md §6.1: counted neither in fail nor in "
+                       "discontinuous law or observer, whose status or settle time is not step-converged down "
+                       "to dt / 32 (status not_step_converged, docs/theory.md §6.1: counted neither in fail nor in "
                        "t50/t90, kept in the other columns); on the capture band's fail column, the same for "
                        "that band (left out of its fail and t50)."),
     ]

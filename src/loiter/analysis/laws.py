@@ -222,7 +222,7 @@ def law_document(ds: xr.Dataset) -> Document:
         f"from the target, any bearing; horizon {a['horizon']:g} R/v; HALE vehicle (R = {a['loiter_radius_m']:.1f} m, "
         f"R/v = {a['time_scale_s']:.3f} s, umax = 1); RK4, dt = {a['dt']:.4f} R/v. Times in R/v; "
         "quantiles count a failure as never; fail (‡x %): x % of the runs, of the time-optimal law, have no "
-        "step-converged outcome (no three successive steps down to dt / 16 agree in status and settle time "
+        "step-converged outcome (no three successive steps down to dt / 32 agree in status and settle time "
         "within a recording sample, docs/theory.md §6.1) and are left out of the times, the ratios and fail.")
     columns = ("observer", "noise", "law", "time-to-1 % median", "p90", "ratio mean", "ratio median", "ratio p90",
                "fail", "switches / (R/v)")

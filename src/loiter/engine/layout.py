@@ -55,9 +55,9 @@ class Status(IntEnum):
     DIVERGED = 2, "went beyond the divergence radius"
     NON_FINITE = 3, "the state became NaN or infinite"
     STEP_UNSTABLE = 4, "left RK4's stability region at the step used (|λ| dt above STEP_LIMIT)"
-    NOT_STEP_CONVERGED = 5, ("a run of a discontinuous component whose status or settle time still differ by more "
-                             "than one recording sample between the two finest steps tried (run.dt / 8 and "
-                             "run.dt / 16): its settle time is not step-converged (no settle time is given)")
+    NOT_STEP_CONVERGED = 5, ("a run of a discontinuous component on which no three successive steps down to "
+                             "run.dt / 32 agree (status, settle time within one recording sample): its settle "
+                             "time is not step-converged (no settle time is given)")
 
     @property
     def label(self) -> str:
