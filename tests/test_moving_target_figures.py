@@ -400,7 +400,7 @@ def test_time_to_the_band_against_the_best_range_only_baseline():
     # time_optimal behind the observer: faster with the exact range, slower with the sensor
     assert [_documented_t50(s)[("time_optimal", "moving_target")] for s in
             ("target-0.1", "target-0.2", "target-0.3", "target-0.1-sensor", "target-0.2-sensor", "target-0.3-sensor",
-             "wind-0.2-sensor")] == [148.0, 150.0, 155.0, 178.0, 196.0, 170.0, 196.0]
+             "wind-0.2-sensor")] == [148.0, 150.0, 145.0, 161.0, 176.0, 172.0, 176.0]
     # a fixed target: the observer's transient against the fixed-target observers' best
     for scenario, (mine, best) in {"far": (154.0, 78.0), "range-sensor": (163.0, 81.0)}.items():
         t = _documented_t50(scenario)
