@@ -324,11 +324,16 @@ def _compare_quick(half_step):
 @pytest.mark.slow
 def test_compare_quick_status_is_step_converged(half_step):
     """`loiter compare --quick` (2 starts per cell of suites/compare.toml): the same status at dt and
-    dt/2 in every run, none ``step_unstable`` (before the EKF's covariance step, docs/theory.md §7.1:
-    one run, target 0.3, exact time-optimal law, EKF, was ``step_unstable`` down to dt/32)."""
+    dt/2 in every run that has a step-converged outcome at both steps, none ``step_unstable`` (before
+    the EKF's covariance step, docs/theory.md §7.1: one run, target 0.3, exact time-optimal law, EKF,
+    was ``step_unstable`` down to dt/32). A run the refinement flags ``not_step_converged`` at one
+    step has no step-converged status to compare (docs/theory.md §6.1; measured: 14 runs flagged at
+    dt, 7 at dt/2, 7 of them at one step only)."""
     a, b = _compare_quick(half_step)
-    np.testing.assert_array_equal(a["status"].values, b["status"].values)
-    assert not np.any(a["status"].values == engine.STEP_UNSTABLE)
+    sa, sb = a["status"].values, b["status"].values
+    known = (sa != engine.NOT_STEP_CONVERGED) & (sb != engine.NOT_STEP_CONVERGED)
+    np.testing.assert_array_equal(sa[known], sb[known])
+    assert not np.any(sa == engine.STEP_UNSTABLE) and not np.any(sb == engine.STEP_UNSTABLE)
 
 
 #: the compare suite's laws and observers that declare themselves discontinuous (the runs the
