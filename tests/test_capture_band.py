@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib
 import math
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -57,12 +58,9 @@ def _refine(table, bands, capture):
     run(pre, np.arange(n), met, status)
     calls.clear()
     # the made-up runs have five steps, dt .. dt/16: refined down to dt/16
-    default, simulate_mod.MAX_REFINEMENTS = simulate_mod.MAX_REFINEMENTS, 4
-    try:
+    with mock.patch.object(simulate_mod, "MAX_REFINEMENTS", 4):
         simulate_mod.refine_discontinuous(pre, met, status, lambda p, ids: run(p, ids, met, status),
                                           capture=capture)
-    finally:
-        simulate_mod.MAX_REFINEMENTS = default
     return met, status, calls
 
 

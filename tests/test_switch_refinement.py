@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib
 import math
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -51,11 +52,8 @@ def _policy(table, start=None, cap=4):
             p = p.halved()
         run(p, np.array([i]), met, status)
     calls.clear()
-    default, simulate_mod.MAX_REFINEMENTS = simulate_mod.MAX_REFINEMENTS, cap
-    try:
+    with mock.patch.object(simulate_mod, "MAX_REFINEMENTS", cap):
         simulate_mod.refine_discontinuous(pre, met, status, lambda p, ids: run(p, ids, met, status))
-    finally:
-        simulate_mod.MAX_REFINEMENTS = default
     return pre, met, status, calls
 
 

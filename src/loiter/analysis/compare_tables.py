@@ -92,6 +92,9 @@ def compare_document(ds: xr.Dataset) -> Document:
     ]
     columns = tuple(KEY_COLUMNS) + tuple(t for _, t in cols)
     align = ("left",) * len(KEY_COLUMNS) + ("right",) * len(cols)
+    fields = [f for f, _ in cols]
+    unresolved_at = [(f"summary_{flag}", len(KEY_COLUMNS) + fields.index(fail)) for flag, fail in
+                     (("not_step_converged", "failed"), ("capture_not_step_converged", "capture_failed"))]
     scen = ds["scenario"].values
     for name in dict.fromkeys(scen):
         idx = np.flatnonzero(scen == name)
@@ -106,13 +109,10 @@ def compare_document(ds: xr.Dataset) -> Document:
             row += [_fmt(f, float(ds[f"summary_{f}"].values[i])) for f, _ in cols]
             if float(ds["summary_diverged"].values[i]) > 0:
                 row[len(KEY_COLUMNS)] += f" (†{float(ds['summary_diverged'].values[i]):.2f})"
-            unresolved = float(ds["summary_not_step_converged"].values[i]) if "summary_not_step_converged" in ds else 0.0
-            if unresolved > 0:
-                row[len(KEY_COLUMNS)] += f" (‡{unresolved:.2f})"
-            unresolved = (float(ds["summary_capture_not_step_converged"].values[i])
-                          if "summary_capture_not_step_converged" in ds else 0.0)
-            if unresolved > 0:  # the same for the capture band, on its fail column
-                row[len(KEY_COLUMNS) + [f for f, _ in cols].index("capture_failed")] += f" (‡{unresolved:.2f})"
+            for flag, j in unresolved_at:  # each band's unresolved runs, on its fail column
+                unresolved = float(ds[flag].values[i]) if flag in ds else 0.0
+                if unresolved > 0:
+                    row[j] += f" (‡{unresolved:.2f})"
             rows.append(tuple(row))
         blocks.append(Block("table", table=Table("", columns, tuple(rows), align)))
     blocks += _motion_blocks(ds)
