@@ -42,20 +42,28 @@ class _Fake:
 
 @pytest.fixture
 def fakes(monkeypatch):
-    generic, fixed = _Fake(), _Fake()
+    generic, fixed, serial_ = _Fake(), _Fake(), _Fake()
     ready: set = set()
     started: list = []
     monkeypatch.setattr(engine, "generic_kernel", lambda width: generic)
-    monkeypatch.setattr(engine, "kernel_for", lambda tk, ek, lk, width=None, wk=None: fixed)
+    monkeypatch.setattr(engine, "kernel_for",
+                        lambda tk, ek, lk, width=None, wk=None, serial=False: serial_ if serial else fixed)
     monkeypatch.setattr(_kernels, "is_ready", lambda d, args: id(d) in ready)
     monkeypatch.setattr(_kernels, "compile_in_background", lambda *a: started.append(a[:3]))
+    monkeypatch.setattr(_kernels, "compile_generic_in_background", lambda *a: started.append("generic"))
     monkeypatch.setattr(_kernels, "_record", lambda name, cpu_s: None)
-    monkeypatch.setattr(_kernels, "lane_loop_cached", lambda: "lane loop" in ready)
-    return generic, fixed, ready, started
+    return generic, fixed, ready, started, serial_
+
+
+def _runs(n):
+    """Kernel arguments for a batch of ``n`` runs, as the policy reads them (the packed RunArgs first)."""
+    import types
+
+    return (types.SimpleNamespace(y0=np.zeros((n, 3))),)
 
 
 def test_a_cached_fixed_kinds_kernel_runs_at_every_size(fakes):
-    generic, fixed, ready, started = fakes
+    generic, fixed, ready, started, _serial = fakes
     ready.update({id(generic), id(fixed)})
     assert _kernels.choose(0, 1, 1, 1.0, (1.0,)) is fixed
     assert _kernels.choose(0, 1, 1, 1e12, (1.0,)) is fixed
@@ -63,14 +71,14 @@ def test_a_cached_fixed_kinds_kernel_runs_at_every_size(fakes):
 
 
 def test_a_small_job_runs_the_generic_kernel_and_compiles_the_other_in_the_background(fakes):
-    generic, fixed, ready, started = fakes
+    generic, fixed, ready, started, _serial = fakes
     ready.add(id(generic))
     assert _kernels.choose(0, 1, 1, _kernels.COMPILE_NOW_WORK - 1, (1.0,)) is generic
     assert started == [(0, 1, 1)] and not generic.compiled and not fixed.compiled
 
 
 def test_a_large_job_compiles_the_fixed_kinds_kernel_now_and_says_so(fakes, caplog):
-    generic, fixed, _ready, started = fakes
+    generic, fixed, _ready, started, _serial = fakes
     with caplog.at_level(logging.INFO, logger="loiter"):
         assert _kernels.choose(0, 1, 1, _kernels.COMPILE_NOW_WORK, (1.0, 2)) is fixed
     assert fixed.compiled == [("float", "int")] and not generic.compiled and not started
@@ -79,25 +87,35 @@ def test_a_large_job_compiles_the_fixed_kinds_kernel_now_and_says_so(fakes, capl
 
 
 def test_with_nothing_compiled_the_fixed_kinds_kernel_is_compiled_first(fakes):
-    generic, fixed, _ready, started = fakes
+    """From nothing it is the cheapest compile (only its own components); the generic kernel, which
+    serves every other combination of kinds, compiles in the background meanwhile."""
+    generic, fixed, _ready, started, _serial = fakes
     assert _kernels.choose(0, 1, 1, 1.0, (1.0,)) is fixed
-    assert fixed.compiled and not generic.compiled and not started
+    assert fixed.compiled and not generic.compiled and started == ["generic"]
 
 
-def test_with_the_lane_loop_cached_a_small_job_compiles_the_generic_kernel(fakes, caplog):
-    """The generic kernel then costs a quarter of its cold compile and serves every kind."""
-    generic, fixed, ready, started = fakes
-    ready.add("lane loop")
+def test_a_job_of_one_group_compiles_the_serial_kernel_for_its_kinds(fakes, caplog):
+    """A first simulate (one run, one group of lanes) compiles the kernel without numba's parallel
+    loop, a quarter less to compile, and starts nothing in the background."""
+    generic, fixed, ready, started, serial = fakes
     with caplog.at_level(logging.INFO, logger="loiter"):
-        assert _kernels.choose(0, 1, 1, 1.0, (1.0,)) is generic
-    assert generic.compiled and not fixed.compiled and started == [(0, 1, 1)]
-    assert any("generic kernel" in r.getMessage() for r in caplog.records)
-    generic.compiled.clear()
-    assert _kernels.choose(0, 1, 1, _kernels.COMPILE_NOW_WORK, (1.0,)) is fixed and fixed.compiled
+        assert _kernels.choose(0, 1, 1, 1.0, _runs(engine.LANES)) is serial
+    assert serial.compiled and not fixed.compiled and not generic.compiled and not started
+    assert any("component kinds" in r.getMessage() for r in caplog.records)
+    serial.compiled.clear()
+    ready.add(id(serial))
+    assert _kernels.choose(0, 1, 1, 1.0, _runs(1)) is serial and not serial.compiled
+    # a batch of more than one group takes the parallel kernel
+    assert _kernels.choose(0, 1, 1, 1.0, _runs(engine.LANES + 1)) is fixed and fixed.compiled
+    # and a job of one group takes a ready parallel kernel rather than compile the serial one
+    ready.discard(id(serial))
+    ready.add(id(fixed))
+    serial.compiled.clear()
+    assert _kernels.choose(0, 1, 1, 1.0, _runs(1)) is fixed and not serial.compiled
 
 
 def test_an_explicit_choice_is_kept(fakes, caplog):
-    generic, fixed, ready, started = fakes
+    generic, fixed, ready, started, _serial = fakes
     ready.update({id(generic), id(fixed)})
     assert _kernels.choose(0, 1, 1, 1e12, (1.0,), fixed_kinds=False) is generic
     assert _kernels.choose(0, 1, 1, 1.0, (1.0,), fixed_kinds=True) is fixed
@@ -190,7 +208,7 @@ def test_a_second_process_loads_the_fixed_kinds_kernel_instead_of_compiling_it()
 
 
 def test_the_background_compile_puts_the_kernel_in_the_disk_cache(monkeypatch):
-    b = _paper_batch()
+    b = _paper_batch(engine.LANES + 1)  # more than one group: the parallel kernel's batch
     b.run(fixed_kinds=False)
     pre, n = b.pre, b.n
     y0 = b.initial_states(np.arange(n))
@@ -277,18 +295,26 @@ def test_the_lane_refill_is_not_compiled_again_for_a_literal_zero():
     counter's first value: the lane loop's refill (_load_run, the first clock tick it takes and the
     sensor/wind/target update under it) was compiled two or three times. It passes the lane count
     and the tick index as np.int64, so the disk cache of these functions holds no signature with a
-    literal type (read from the cache's index after a run compiled or loaded them; other state
-    widths are other, legitimate signatures). The stages keep their literal block index and flag:
-    numba's copies for them vectorise better (382 packed ymm operations in the paper loop's
-    fixed-kinds kernel against 232 with np.int64 / np.bool_ there, measured)."""
+    literal type except at a component kind (read from the cache's index after a run compiled or
+    loaded them; other state widths are other, legitimate signatures): the kernels compiled for
+    fixed kinds pass the kinds as literals on purpose (each component dispatch then keeps the one
+    branch it takes). The stages keep their literal block index and flag: numba's copies for them
+    vectorise better (382 packed ymm operations in the paper loop's fixed-kinds kernel against 232
+    with np.int64 / np.bool_ there, measured)."""
     import importlib
+    import inspect
+
+    from numba.core import types as nbtypes
 
     lanes = importlib.import_module("loiter.engine.lanes")
     rhs = importlib.import_module("loiter.engine.rhs")  # the module (the package's `rhs` is its function)
     _paper_batch().run()
+    kinds = {"tk", "wk", "ek", "lk"}
     for fn in (lanes._load_run, lanes._tick, rhs.tick_update):
+        names = list(inspect.signature(fn.py_func).parameters)
         index = fn._cache._cache_file._load_index()  # numba internals: the signatures on disk
-        sigs = [str(key[0]) for key in index] + [str(s) for s in fn.overloads]
+        sigs = [key[0] for key in index] + list(fn.overloads)
         assert sigs, f"{fn.py_func.__name__}: neither compiled nor on disk"
-        literal = [s for s in sigs if "Literal[" in s]
-        assert not literal, f"{fn.py_func.__name__} compiled for literal arguments: {literal[0][:200]}"
+        for sig in sigs:
+            literal = [names[i] for i, ty in enumerate(sig) if isinstance(ty, nbtypes.Literal)]
+            assert set(literal) <= kinds, f"{fn.py_func.__name__} compiled for literal arguments {literal}"

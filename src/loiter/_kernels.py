@@ -1,26 +1,28 @@
 """Which compiled kernel runs a batch, and what happens while a kernel compiles.
 
-Two kernels give the same numbers bit for bit (``tests/test_lanes.py``): the generic
+The kernels give the same numbers bit for bit (``tests/test_lanes.py``): the generic
 :func:`loiter.engine.run_batch`, one compilation for every combination of component kinds, and
 :func:`loiter.engine.kernel_for` the kinds, the same source with the kinds as constants, which
-vectorises across runs. Both are cached on disk (numba ``cache=True``, :mod:`loiter._jit`); a
-cached kernel loads in a fraction of a second. The policy (:func:`choose`), in order:
+compiles only the components it runs and vectorises across runs (and its ``serial`` twin without
+numba's parallel loop, for a batch of one group of lanes). All are cached on disk (numba
+``cache=True``, :mod:`loiter._jit`); a cached kernel loads in a fraction of a second. The policy
+(:func:`choose`), in order:
 
-1. ``fixed_kinds=True`` / ``False`` asked for: that kernel;
-2. the fixed-kinds kernel is compiled in this process, or is in the disk cache for these argument
-   types: it, at every batch size;
-3. the job is large (``work`` ≥ :data:`COMPILE_NOW_WORK` trajectory-steps, where the generic
-   kernel would take longer than compiling the fixed-kinds one): compile the fixed-kinds kernel
-   now (one line says so) and run it;
-4. nothing is compiled yet (a fresh install, or an edited component): compile the fixed-kinds
-   kernel now — from nothing it is the cheaper of the two (about 41 s of CPU against 55 s for the
-   generic kernel on a 2-core AMD EPYC), it runs faster, and it leaves the lane loop both kernels
-   share (:func:`loiter.engine.lanes.run_group`) in the cache;
-5. otherwise (a small job, the fixed-kinds kernel for these kinds not cached): the generic kernel
-   runs now — compiled first if need be, about 14 s once the lane loop is cached, and then it
-   serves every combination of kinds — and a background process compiles the fixed-kinds kernel
-   into the disk cache for the next run (:func:`compile_in_background`, at low priority, one at a
-   time; ``LOITER_BACKGROUND_COMPILE=0`` turns it off).
+1. ``fixed_kinds=True`` / ``False`` asked for: that kernel (the parallel one for ``True``);
+2. a kernel for these kinds is compiled in this process or in the disk cache for these argument
+   types (the serial one first, for a batch of at most :data:`loiter.engine.LANES` runs): it, at
+   every batch size;
+3. the generic kernel is ready (compiled or on disk) and the job is small (``work`` below
+   :data:`COMPILE_NOW_WORK` trajectory-steps, which the generic kernel integrates in about the time
+   the kinds' kernel takes to compile): the generic kernel runs now, and a background process
+   compiles the kinds' kernel into the disk cache for the next run (:func:`compile_in_background`,
+   at low priority, one at a time; ``LOITER_BACKGROUND_COMPILE=0`` turns it off);
+4. otherwise (a fresh install, an edited component, a large job): the kernel for these kinds is
+   compiled now, one line saying so — the cheapest compile there is, since it holds only these
+   components (about 17 s of CPU from nothing on a 2-core AMD EPYC, 14 s for the serial one,
+   against about 55 s for the generic kernel, which holds them all). A small job of more than one
+   group also starts the generic kernel's compile in the background: a command that meets many
+   combinations of kinds (``loiter compare``) compiles each one's kernel only until then.
 
 A compile longer than a moment says so in one line on the ``loiter`` logger (what it compiles,
 roughly how long it takes here — from the last compile on this machine, else a default), with a
@@ -50,10 +52,10 @@ log = logging.getLogger("loiter")
 #: (measured on a 2-core AMD EPYC), in which the generic kernel integrates ~5e7 trajectory-steps
 COMPILE_NOW_WORK = 5e7
 
-#: CPU seconds a compile takes when this machine has no record of it yet (2-core AMD EPYC,
-#: docs/batch-engine.md "Where the time goes"): each kernel with the lane loop already in the disk
-#: cache, and from nothing (``_cold``)
-DEFAULT_COMPILE_CPU_S = {"generic": 14.0, "generic_cold": 55.0, "fixed_kinds": 10.0, "fixed_kinds_cold": 41.0}
+#: CPU seconds a compile takes from nothing when this machine has no record of it yet (2-core AMD
+#: EPYC, docs/batch-engine.md "Where the time goes"); a kernel for other kinds after a first one
+#: takes somewhat less (the functions that do not depend on the kinds are in the disk cache)
+DEFAULT_COMPILE_CPU_S = {"generic": 55.0, "fixed_kinds": 17.0, "fixed_kinds_serial": 14.0}
 
 _BACKGROUND: dict = {}
 
@@ -81,15 +83,13 @@ def is_ready(dispatcher, args) -> bool:
         return False
 
 
-def lane_loop_cached() -> bool:
-    """Whether the lane loop both kernels are built on (:func:`loiter.engine.lanes.run_group`) is in the
-    disk cache: then the generic kernel compiles in about a quarter of its cold time."""
+def batch_size(args: tuple) -> int | None:
+    """The number of runs in a kernel call's arguments (its packed :class:`loiter.engine.RunArgs`
+    first), or None when they do not say."""
     try:
-        from .engine import lanes
-
-        return bool(lanes.run_group._cache._cache_file._load_index())  # numba internals, guarded
-    except Exception:  # noqa: BLE001
-        return False
+        return int(args[0].y0.shape[0])
+    except (AttributeError, IndexError, TypeError):
+        return None
 
 
 def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: bool | None = None,
@@ -103,29 +103,37 @@ def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: boo
 
     fixed = engine.kernel_for(tk, ek, lk, width, wk)
     generic = engine.generic_kernel(engine.kernels.DEFAULT_WIDTH if width is None else width)
-    generic_ready = is_ready(generic, args)
-    warm = generic_ready or lane_loop_cached()
+    n = batch_size(args)
     if fixed_kinds is None:
-        if is_ready(fixed, args):
-            return fixed
-        # from nothing, the fixed-kinds kernel is the cheaper first compile (and leaves the lane
-        # loop cached); once the lane loop is cached, the generic kernel serves every kind cheaply
-        fixed_kinds = work >= COMPILE_NOW_WORK or not warm
-        if not fixed_kinds:
+        one_group = n is not None and n <= engine.LANES
+        serial = engine.kernel_for(tk, ek, lk, width, wk, serial=True) if one_group else None
+        for k in (serial, fixed):
+            if k is not None and is_ready(k, args):
+                return k
+        generic_ready = is_ready(generic, args)
+        if generic_ready and work < COMPILE_NOW_WORK:
             compile_in_background(tk, ek, lk, args, width, wk)
-    if fixed_kinds:
-        kernel, name = fixed, ("fixed_kinds" if warm else "fixed_kinds_cold")
+            return generic
+        if serial is not None:
+            kernel, name = serial, "fixed_kinds_serial"
+        else:
+            kernel, name = fixed, "fixed_kinds"
+            if not generic_ready and work < COMPILE_NOW_WORK:
+                # a command that meets many combinations of kinds (loiter compare) compiles each one's
+                # kernel until the generic kernel, which serves them all, is on disk
+                compile_generic_in_background(args, width)
+    elif fixed_kinds:
+        kernel, name = fixed, "fixed_kinds"
     else:
-        kernel, name = generic, ("generic" if warm else "generic_cold")
-    if not (generic_ready if kernel is generic else is_ready(kernel, args)):
+        kernel, name = generic, "generic"
+    if not is_ready(kernel, args):
         with announce(name, f"the batch engine's {_LABEL[name]}"):
             kernel.compile(signature(kernel, args))
     return kernel
 
 
-_LABEL = {"generic": "generic kernel", "generic_cold": "generic kernel",
-          "fixed_kinds": "kernel for this scenario's component kinds",
-          "fixed_kinds_cold": "kernel for this scenario's component kinds"}
+_LABEL = {"generic": "generic kernel", "fixed_kinds": "kernel for this scenario's component kinds",
+          "fixed_kinds_serial": "kernel for this scenario's component kinds"}
 
 
 # --- saying what is compiled ------------------------------------------------------------------------
@@ -280,17 +288,30 @@ def compile_in_background(tk: int, ek: int, lk: int, args: tuple, width: int | N
     from .engine.kernels import fixed_key
 
     key = fixed_key(tk, ek, lk, width, wk)
+    return _spawn(key, args, lambda engine: engine.kernel_for(*key))
+
+
+def compile_generic_in_background(args: tuple, width: int | None = None):
+    """As :func:`compile_in_background`, for the generic kernel of the state ``width`` (default:
+    the built-in observers'), which serves every combination of kinds."""
+    from .engine.kernels import DEFAULT_WIDTH
+
+    key = ("generic", DEFAULT_WIDTH if width is None else int(width))
+    return _spawn(key, args, lambda engine: engine.generic_kernel(key[1]))
+
+
+def _spawn(key: tuple, args: tuple, kernel_of):
     if not background_enabled() or key in _BACKGROUND:
         return None
     from . import engine
 
     try:
-        sig = signature(engine.kernel_for(*key), args)
+        sig = signature(kernel_of(engine), args)
         lock = _lock_path()
         lock.parent.mkdir(parents=True, exist_ok=True)
         try:
             pid = int(lock.read_text().split()[0])
-            if _alive(pid):  # another compile runs: this kind's turn comes on a later run
+            if _alive(pid):  # another compile runs: this kernel's turn comes on a later run
                 return None
         except (OSError, ValueError, IndexError):
             pass
@@ -300,17 +321,18 @@ def compile_in_background(tk: int, ek: int, lk: int, args: tuple, width: int | N
                                 start_new_session=True, close_fds=True)
         lock.write_text(f"{proc.pid}\n")
     except Exception as exc:  # noqa: BLE001 -- an optimisation for the next run must not fail this one
-        log.debug("no background compile of the fixed-kinds kernel: %s", exc)
+        log.debug("no background compile of the kernel %s: %s", key, exc)
         _BACKGROUND[key] = None
         return None
     _BACKGROUND[key] = proc
-    log.debug("compiling the fixed-kinds kernel %s in the background (pid %d) for the next run", key, proc.pid)
+    log.debug("compiling the kernel %s in the background (pid %d) for the next run", key, proc.pid)
     return proc
 
 
 def _main(argv: list[str]) -> int:
-    """``python -m loiter._kernels LOCK TK EK LK WIDTH WK SIG``: compile into the disk cache, then remove LOCK."""
-    lock, tk, ek, lk, width, wk, payload = argv
+    """``python -m loiter._kernels LOCK TK EK LK WIDTH WK SIG`` (a fixed-kinds kernel) or ``LOCK
+    generic WIDTH SIG``: compile into the disk cache, then remove LOCK."""
+    lock, *key, payload = argv
     try:
         os.nice(10)
     except OSError:
@@ -320,8 +342,12 @@ def _main(argv: list[str]) -> int:
 
         sig = pickle.loads(base64.b64decode(payload))
         c0 = time.process_time()
-        engine.kernel_for(int(tk), int(ek), int(lk), int(width), int(wk)).compile(sig)
-        _record("fixed_kinds", time.process_time() - c0)
+        if key[0] == "generic":
+            engine.generic_kernel(int(key[1])).compile(sig)
+            _record("generic", time.process_time() - c0)
+        else:
+            engine.kernel_for(*map(int, key)).compile(sig)
+            _record("fixed_kinds", time.process_time() - c0)
     finally:
         try:
             if Path(lock).read_text().split()[0] == str(os.getpid()):

@@ -123,6 +123,16 @@ class Registry(Generic[E]):
 DISPATCH_JIT_OPTIONS = {"_nrt": False, "forceinline": True, "error_model": "numpy"}
 
 
+def literal_kind(kind) -> int | None:
+    """The value of a component kind known when a dispatch is compiled: ``kind`` is the numba type
+    of the kind argument, an integer literal in the kernels compiled for fixed kinds (they pass their
+    kinds as constants down the call chain, :func:`loiter.engine.kernels.kernel_for`), where each
+    dispatch then holds the one branch it takes — numba types and lowers only the components the
+    kernel runs. ``None`` for a kind known only at run time (the generic kernel), or no type."""
+    value = getattr(kind, "literal_value", None)
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
+
+
 class Dispatch:
     """The engine's dispatch over the kinds of ``registry``: the source of
 
@@ -191,11 +201,17 @@ class Dispatch:
     def _generate_kinds(self, kinds: tuple[int, ...], *variant):
         return self.generate(tuple(self.registry.get(k) for k in kinds), *variant)
 
-    def compiled_body(self, *variant, kinds: tuple[int, ...] | None = None):
+    def compiled_body(self, *variant, kinds: tuple[int, ...] | None = None, kind=None):
         """The body a numba ``@overload`` returns: the dispatch over the registered kinds (or
-        ``kinds``); the registry takes no entry afterwards."""
+        ``kinds``); the registry takes no entry afterwards. ``kind``: the numba type of the kind
+        argument; a literal (a kernel compiled for fixed kinds passes its kinds so) keeps that one
+        kind's branch only (see :func:`literal_kind`)."""
         self.generated = True
-        return self._compiled(self._kinds() if kinds is None else tuple(kinds), *variant)
+        ks = self._kinds() if kinds is None else tuple(kinds)
+        lit = literal_kind(kind)
+        if lit is not None:
+            ks = tuple(k for k in ks if k == lit)
+        return self._compiled(ks, *variant)
 
     def plain(self, *variant, kinds: tuple[int, ...] | None = None):
         """The same dispatch as plain Python, over the kinds registered now (or ``kinds``)."""

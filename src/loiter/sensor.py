@@ -197,14 +197,14 @@ _DISPATCH = {
 SENSORS.freeze_when(lambda: any(d.generated for d in _DISPATCH.values()) or _jit.engine_compiled())
 
 
-@overload(measure, jit_options=DISPATCH_JIT_OPTIONS)
+@overload(measure, jit_options=DISPATCH_JIT_OPTIONS, prefer_literal=True)
 def _measure(kind, p, rho2):
-    return _DISPATCH["measure"].compiled_body()
+    return _DISPATCH["measure"].compiled_body(kind=kind)
 
 
-@overload(squared_range_of, jit_options=DISPATCH_JIT_OPTIONS)
+@overload(squared_range_of, jit_options=DISPATCH_JIT_OPTIONS, prefer_literal=True)
 def _squared_range_of(kind, p, m):
-    return _DISPATCH["squared_range_of"].compiled_body()
+    return _DISPATCH["squared_range_of"].compiled_body(kind=kind)
 
 
 @jit

@@ -202,9 +202,9 @@ _DISPATCH = Dispatch(TARGETS, "target_state", "kind, p, t",
 TARGETS.freeze_when(lambda: _DISPATCH.generated or _jit.engine_compiled())
 
 
-@overload(target_state, jit_options=DISPATCH_JIT_OPTIONS)
+@overload(target_state, jit_options=DISPATCH_JIT_OPTIONS, prefer_literal=True)
 def _target_state(kind, p, t):
-    return _DISPATCH.compiled_body()
+    return _DISPATCH.compiled_body(kind=kind)
 
 
 #: the ``[target]`` section: the config of a registered target kind, chosen by its ``kind`` string

@@ -129,9 +129,9 @@ _DISPATCH = Dispatch(WIND_MODELS, "wind_velocity", "kind, p, x, y, t",
 WIND_MODELS.freeze_when(lambda: _DISPATCH.generated or _jit.engine_compiled())
 
 
-@overload(wind_velocity, jit_options=DISPATCH_JIT_OPTIONS)
+@overload(wind_velocity, jit_options=DISPATCH_JIT_OPTIONS, prefer_literal=True)
 def _wind_velocity(kind, p, x, y, t):
-    return _DISPATCH.compiled_body()
+    return _DISPATCH.compiled_body(kind=kind)
 
 
 #: the ``[wind]`` section: the config of a registered wind field, chosen by its ``kind`` string

@@ -107,50 +107,73 @@ def fixed_key(tk: int, ek: int, lk: int, width: int | None = None, wk: int | Non
             STEADY if wk is None else int(wk))
 
 
-def kernel_for(tk: int, ek: int, lk: int, width: int | None = None, wk: int | None = None):
+def kernel_for(tk: int, ek: int, lk: int, width: int | None = None, wk: int | None = None, serial: bool = False):
     """:func:`run_batch` compiled for these component kinds — target ``tk``, observer ``ek``, law
     ``lk`` and wind field ``wk`` (:class:`.layout.RunArgs`; default the steady wind) — and state
-    ``width`` (default: the built-in observers'; same source, same arguments; runs of other kinds or width are refused with a
-    ``ValueError``).
+    ``width`` (default: the built-in observers'; same source, same arguments; runs of other kinds or
+    width are refused with a ``ValueError``).
 
     With the kinds known at compile time the dispatch on them disappears and the loop over lanes
     vectorises (SIMD across runs) wherever the components are free of library calls — the paper's
-    loop runs several times faster this way. Each combination is compiled once and cached on disk;
-    :func:`run_batch` itself serves every combination from one compilation.
+    loop runs several times faster this way. The kinds are passed down the call chain as constants,
+    so each component dispatch is compiled with the one branch it takes (:func:`loiter._registry.literal_kind`):
+    only the components the kernel runs are compiled. Each combination is compiled once and cached
+    on disk; :func:`run_batch` itself serves every combination from one compilation.
+
+    ``serial``: the same kernel without the parallel loop over groups of runs (one thread: what a
+    batch of at most :data:`.layout.LANES` runs, a single group, runs on anyway). numba's parallel
+    loop costs a quarter of a first compile, so a first ``loiter simulate`` compiles this one
+    (:mod:`loiter._kernels`). Bitwise the same numbers.
     """
-    key = fixed_key(tk, ek, lk, width, wk)
+    key = fixed_key(tk, ek, lk, width, wk) + (bool(serial),)
     if key not in _FIXED_KINDS:
-        _FIXED_KINDS[key] = _compile_fixed(*key)
+        _FIXED_KINDS[key] = _compile_fixed(*key[:5], serial=bool(serial))
     return _FIXED_KINDS[key]
 
 
-def _compile_fixed(TK, EK, LK, WIDTH, WK, namespace: dict | None = None):
-    """:func:`run_batch` compiled with the kinds and the state width as constants; ``namespace``
-    rebinds the functions it calls (a user's law: not cached)."""
+@jit(hot=False)
+def _check_kinds(a, width, tk, wk, ek, lk):
+    """A fixed-kinds kernel refuses runs of other kinds or state width (``ValueError``)."""
+    if a.y0.shape[1] != width:
+        raise ValueError("RunArgs.y0 does not have the kernel's state width")
+    if a.tk != tk or a.wk != wk or a.ek != ek or a.lk != lk:
+        raise ValueError("RunArgs: its component kinds (tk, wk, ek, lk) are not the ones this kernel was "
+                         "compiled for (kernel_for)")
+
+
+def _compile_fixed(TK, EK, LK, WIDTH, WK, namespace: dict | None = None, serial: bool = False):
+    """:func:`run_batch` compiled with the kinds and the state width as constants (``serial``: its
+    groups one after the other, on the calling thread); ``namespace`` rebinds the functions it calls
+    (a user's law: not cached)."""
     ZEROS = (0.0,) * WIDTH
 
-    # a closure: numba freezes TK, WK, EK, LK, ZEROS as constants (and keys its disk cache on them).
-    # The kinds go to run_group as int64 values, not literals: run_group is then the generic kernel's
-    # own compilation (no second typing of the whole loop for literal kinds, ~3x less compile time),
-    # and LLVM, which inlines it, still sees the constants and folds the dispatch on the kinds
-    # (bitwise the same numbers, tests/test_lanes.py)
+    # closures: numba freezes TK, WK, EK, LK, ZEROS as constants (and keys its disk cache on them).
+    # The kinds go to run_group as literals: every function on the way is compiled for them, and the
+    # component dispatches keep the one branch each takes, so only the kernel's own components are
+    # typed and optimised (bitwise the numbers of the generic kernel, tests/test_lanes.py). The two
+    # have different names: numba's disk cache keys a closure on its name, not on its options.
     def run_batch_fixed(a, rec, met, status):
-        if a.y0.shape[1] != len(ZEROS):
-            raise ValueError("RunArgs.y0 does not have the kernel's state width")
-        if a.tk != TK or a.wk != WK or a.ek != EK or a.lk != LK:
-            raise ValueError("RunArgs: its component kinds (tk, wk, ek, lk) are not the ones this kernel was "
-                             "compiled for (kernel_for)")
+        _check_kinds(a, len(ZEROS), TK, WK, EK, LK)
         n = a.y0.shape[0]
         size = group_size(n)
         for g in prange(-(-n // size)):
             r0 = g * size
             r1 = min(n, r0 + size)
-            run_group(workspace(r0, r1, a, ZEROS), r0, r1, a, ZEROS, np.int64(TK), np.int64(WK), np.int64(EK),
-                      np.int64(LK), rec, met, status)
+            run_group(workspace(r0, r1, a, ZEROS), r0, r1, a, ZEROS, TK, WK, EK, LK, rec, met, status)
 
+    def run_batch_serial(a, rec, met, status):
+        _check_kinds(a, len(ZEROS), TK, WK, EK, LK)
+        n = a.y0.shape[0]
+        size = group_size(n)
+        for g in range(-(-n // size)):
+            r0 = g * size
+            r1 = min(n, r0 + size)
+            run_group(workspace(r0, r1, a, ZEROS), r0, r1, a, ZEROS, TK, WK, EK, LK, rec, met, status)
+
+    fn, opts = (run_batch_serial, {}) if serial else (run_batch_fixed, {"parallel": True})
     if namespace is None:
-        return jit(hot=False, parallel=True)(run_batch_fixed)
-    return _rebound(run_batch_fixed, namespace, True, parallel=True)
+        return jit(hot=False, **opts)(fn)
+    return _rebound(fn, namespace, True, **opts)
 
 
 # --- kernels for a user's own guidance law -------------------------------------------------------

@@ -25,6 +25,7 @@ from numba.np.arrayobj import make_array, populate_array
 from .. import observers, sensor, targets, vehicle
 from .. import wind as wind_model
 from .._jit import jit
+from .._registry import DISPATCH_JIT_OPTIONS, literal_kind
 from ..guidance import base as law_base
 from ..guidance.relative import velocity_record
 from ..observers import ekf
@@ -119,7 +120,6 @@ def _held(W, l):
     return (W[at(R_SHELD, l)], W[at(R_SP + sensor.I_CONTINUOUS, l)] > 0.5, W[at(R_GX, l)], W[at(R_GY, l)])
 
 
-@jit
 def _hold_covariance(l, W, width, ek, w, h):
     """The EKF's covariance in the stage state: ``P`` at the step's start advanced over ``h`` by the
     positive-definite step :func:`loiter.observers.ekf.covariance_step` with the flown turn rate
@@ -133,6 +133,19 @@ def _hold_covariance(l, W, width, ek, w, h):
                             W[at(r_old + 4, l)], W[at(r_old + 5, l)], w, h)
         for m in range(6):
             W[at(r_s + m, l)] = x[m]
+
+
+@overload(_hold_covariance, jit_options=DISPATCH_JIT_OPTIONS, prefer_literal=True)
+def _hold_covariance_compiled(l, W, width, ek, w, h):
+    """Compiled as above, or, in a kernel compiled for a fixed observer other than the EKF, as
+    nothing (the EKF's covariance step is then not compiled at all)."""
+    kind = literal_kind(ek)
+    if kind is not None and kind != ekf.EKF:
+        def nothing(l, W, width, ek, w, h):
+            return None
+
+        return nothing
+    return _hold_covariance
 
 
 @jit
@@ -397,7 +410,7 @@ def workspace(r0, r1, a, zeros):
     return np.zeros((ring_row(len(zeros)) + 2 * n_ring) * LANES)
 
 
-@jit
+@jit(forceinline=False)
 def run_group(W, r0, r1, a, zeros, tk, wk, ek, lk, rec, met, status):
     """Integrate runs ``r0 .. r1-1`` of ``a`` (:class:`.layout.RunArgs`) in the lanes of one thread,
     workspace ``W``, for the component kinds ``tk, wk, ek, lk`` (target, wind field, observer, law).

@@ -16,10 +16,11 @@ from enum import IntEnum
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import overload
 
 from .. import sensor, targets, vehicle
 from .. import wind as wind_model
-from .._jit import jit
+from .._registry import DISPATCH_JIT_OPTIONS
 from ..guidance import base as law_base
 from ..observers import base as observer_base
 
@@ -130,22 +131,37 @@ N_BLOCKS = 6
 GO = -1.0  # R_CODE of a lane that goes on
 
 
-@jit
 def at(row, l):
     """The index of lane ``l`` of workspace row ``row``: ``W[at(R_X, l)]``."""
     return row * LANES + l
 
 
-@jit
 def state_row(block, width):
     """The first row of the state-sized block ``block`` (``B_Y`` ...) for states of ``width``."""
     return R_STATES + block * width
 
 
-@jit
 def ring_row(width):
     """The first row of the latency ring (after the state blocks)."""
     return R_STATES + N_BLOCKS * width
+
+
+# Compiled as overloads, which numba types for integer arguments, not for the literal constants the
+# lanes pass (``at(R_X, l)``): as plain compiled functions they were compiled once per literal row,
+# 31 times for ``at`` alone, in a kernel's first compile.
+@overload(at, jit_options=DISPATCH_JIT_OPTIONS)
+def _at(row, l):
+    return at
+
+
+@overload(state_row, jit_options=DISPATCH_JIT_OPTIONS)
+def _state_row(block, width):
+    return state_row
+
+
+@overload(ring_row, jit_options=DISPATCH_JIT_OPTIONS)
+def _ring_row(width):
+    return ring_row
 
 
 class RunArgs(NamedTuple):

@@ -197,19 +197,19 @@ _DISPATCH = {name: Dispatch(LAWS, name, _ARGS[name], branch, default,
 LAWS.freeze_when(lambda: any(d.generated for d in _DISPATCH.values()) or _jit.engine_compiled())
 
 
-@overload(control, jit_options=_JIT_OPTIONS)
+@overload(control, jit_options=_JIT_OPTIONS, prefer_literal=True)
 def _control(kind, p, z1, z2, z3, xt, yt, va, vl, t):
-    return _DISPATCH["control"].compiled_body()
+    return _DISPATCH["control"].compiled_body(kind=kind)
 
 
-@overload(loop_rate, jit_options=_JIT_OPTIONS)
+@overload(loop_rate, jit_options=_JIT_OPTIONS, prefer_literal=True)
 def _loop_rate(kind, p, z1, z2, z3, xt, yt, va, vl, t, u, through_estimate):
-    return _DISPATCH["loop_rate"].compiled_body()
+    return _DISPATCH["loop_rate"].compiled_body(kind=kind)
 
 
-@overload(sampled, jit_options=_JIT_OPTIONS)
+@overload(sampled, jit_options=_JIT_OPTIONS, prefer_literal=True)
 def _sampled(kind, p):
-    return _DISPATCH["sampled"].compiled_body()
+    return _DISPATCH["sampled"].compiled_body(kind=kind)
 
 
 def _rebind_hook(name: str):

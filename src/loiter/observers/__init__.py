@@ -212,32 +212,32 @@ _DISPATCH = {
 OBSERVERS.freeze_when(lambda: any(d.generated for d in _DISPATCH.values()) or _jit.engine_compiled())
 
 
-@overload(n_states, jit_options=_JIT_OPTIONS)
+@overload(n_states, jit_options=_JIT_OPTIONS, prefer_literal=True)
 def _n_states(kind):
-    return _DISPATCH["n_states"].compiled_body(0)
+    return _DISPATCH["n_states"].compiled_body(0, kind=kind)
 
 
-@overload(feeds_back_input, jit_options=_JIT_OPTIONS)
+@overload(feeds_back_input, jit_options=_JIT_OPTIONS, prefer_literal=True)
 def _feeds_back_input(kind):
-    return _DISPATCH["feeds_back_input"].compiled_body(0)
+    return _DISPATCH["feeds_back_input"].compiled_body(0, kind=kind)
 
 
-@overload(estimate, jit_options=_JIT_OPTIONS)
+@overload(estimate, jit_options=_JIT_OPTIONS, prefer_literal=True)
 def _estimate(kind, p, e, z1, z2, z3):
     width, kinds = _fits(_width(e))
-    return _DISPATCH["estimate"].compiled_body(width, kinds=kinds)
+    return _DISPATCH["estimate"].compiled_body(width, kinds=kinds, kind=kind)
 
 
-@overload(rates, jit_options=_JIT_OPTIONS)
+@overload(rates, jit_options=_JIT_OPTIONS, prefer_literal=True)
 def _rates(kind, p, e, s, u, t):
     width, kinds = _fits(_width(e))
-    return _DISPATCH["rates"].compiled_body(width, kinds=kinds)
+    return _DISPATCH["rates"].compiled_body(width, kinds=kinds, kind=kind)
 
 
-@overload(stiffness, jit_options=_JIT_OPTIONS)
+@overload(stiffness, jit_options=_JIT_OPTIONS, prefer_literal=True)
 def _stiffness(kind, p, e, u, t):
     width, kinds = _fits(_width(e))
-    return _DISPATCH["stiffness"].compiled_body(width, kinds=kinds)
+    return _DISPATCH["stiffness"].compiled_body(width, kinds=kinds, kind=kind)
 
 
 @overload(derivative, jit_options={"error_model": "numpy"})
