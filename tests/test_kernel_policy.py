@@ -52,6 +52,7 @@ def fakes(monkeypatch):
     monkeypatch.setattr(_kernels, "compile_in_background", lambda *a: started.append(a[:3]))
     monkeypatch.setattr(_kernels, "compile_generic_in_background", lambda *a: started.append("generic"))
     monkeypatch.setattr(_kernels, "_record", lambda name, cpu_s: None)
+    monkeypatch.setattr(_kernels, "compile_halves", lambda key, sig: None)
     return generic, fixed, ready, started, serial_
 
 
@@ -92,6 +93,19 @@ def test_with_nothing_compiled_the_fixed_kinds_kernel_is_compiled_first(fakes):
     generic, fixed, _ready, started, _serial = fakes
     assert _kernels.choose(0, 1, 1, 1.0, (1.0,)) is fixed
     assert fixed.compiled and not generic.compiled and started == ["generic"]
+
+
+def test_a_kernel_for_kinds_from_nothing_compiles_its_lane_loop_on_both_cores(fakes, monkeypatch):
+    """The lane loop is the same for both twins: it is split across two processes only when neither
+    twin is ready, and never for the generic kernel."""
+    generic, fixed, ready, started, serial = fakes
+    halves = []
+    monkeypatch.setattr(_kernels, "compile_halves", lambda key, sig: halves.append(key))
+    assert _kernels.choose(0, 1, 1, 1.0, _runs(1)) is serial and halves == [engine.kernels.fixed_key(0, 1, 1)]
+    ready.add(id(serial))
+    assert _kernels.choose(0, 1, 1, 1.0, _runs(40)) is fixed and len(halves) == 1  # the twin's lane loop is on disk
+    ready.clear()
+    assert _kernels.choose(0, 1, 1, 1.0, (1.0,), fixed_kinds=False) is generic and len(halves) == 1
 
 
 def test_a_job_of_one_group_compiles_the_serial_kernel_for_its_kinds(fakes, caplog):
@@ -318,3 +332,46 @@ def test_the_lane_refill_is_not_compiled_again_for_a_literal_zero():
         for sig in sigs:
             literal = [names[i] for i, ty in enumerate(sig) if isinstance(ty, nbtypes.Literal)]
             assert set(literal) <= kinds, f"{fn.py_func.__name__} compiled for literal arguments {literal}"
+
+
+_HALVES = textwrap.dedent("""
+    import importlib, json
+    from loiter import Scenario, _kernels, engine, simulate
+    lanes = importlib.import_module("loiter.engine.lanes")
+    seen = {{}}
+    original = _kernels.compile_halves
+    def spy(key, sig):
+        seen["parts"] = _kernels.lane_signatures(key, sig)
+        seen["ran"] = original(key, sig)
+        return seen["ran"]
+    _kernels.compile_halves = spy
+    simulate(Scenario())
+    out = {{"ran": seen.get("ran")}}
+    for name, sigs in seen["parts"].items():
+        fn = getattr(lanes, name)
+        out[name] = {{"hits": sum(fn.stats.cache_hits.values()), "misses": sum(fn.stats.cache_misses.values()),
+                     "asked": len(sigs), "exact": set(fn.overloads) == set(sigs)}}
+    print(json.dumps(out))
+""")
+
+
+def test_a_first_compile_puts_half_the_lane_loop_in_a_second_process(tmp_path):
+    """From an empty cache, the kernel of the default simulate is compiled with the lane loop's
+    largest parts compiled beforehand for exactly the types the kernel calls them with: the second
+    process's parts come from the disk cache (a hit each, no compile here), this process's parts
+    were compiled once each, for the listed types only (a wrong type would add a second overload)."""
+    import json
+
+    env = {**os.environ, "LOITER_CACHE_DIR": str(tmp_path), "LOITER_COMPILE_HALVES": "1"}
+    env.pop("NUMBA_CACHE_DIR", None)
+    out = subprocess.run([sys.executable, "-c", _HALVES.format()], env=env, text=True, capture_output=True,
+                         timeout=900, check=True)
+    parts = json.loads(out.stdout.strip().splitlines()[-1])
+    assert parts.pop("ran") is True
+    assert set(_kernels.SECOND_PROCESS_PARTS) < set(parts)
+    for name, p in parts.items():
+        assert p["exact"], (name, p)
+        if name in _kernels.SECOND_PROCESS_PARTS:
+            assert p["hits"] == p["asked"] and p["misses"] == 0, (name, p)
+        else:
+            assert p["hits"] == 0 and p["misses"] == p["asked"], (name, p)

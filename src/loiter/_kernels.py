@@ -127,9 +127,90 @@ def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: boo
     else:
         kernel, name = generic, "generic"
     if not is_ready(kernel, args):
+        # a kernel for these kinds from nothing (neither twin on disk): its lane loop on both cores
+        halves = kernel is not generic and not (is_ready(fixed, args) or is_ready(
+            engine.kernel_for(tk, ek, lk, width, wk, serial=True), args))
         with announce(name, f"the batch engine's {_LABEL[name]}"):
+            if halves:
+                compile_halves(engine.kernels.fixed_key(tk, ek, lk, width, wk), signature(kernel, args))
             kernel.compile(signature(kernel, args))
     return kernel
+
+
+# --- a first compile on two cores --------------------------------------------------------------------
+
+def halves_enabled() -> bool:
+    """Whether a kernel compiled from nothing has a second process compile part of its lane loop
+    (``LOITER_COMPILE_HALVES=0`` turns it off); never with components registered from outside the
+    package (a second process would not have them) or without the disk cache."""
+    from . import _jit
+
+    if os.environ.get("LOITER_COMPILE_HALVES", "1").strip().lower() in ("0", "false", "no", "off"):
+        return False
+    return not (_jit._EXTERNAL or _jit._IDENTITIES or _jit._NO_DISK_CACHE)
+
+
+def lane_signatures(key: tuple, sig: tuple) -> dict:
+    """The argument types the lane loop (:func:`loiter.engine.lanes.run_group`) of the fixed-kinds
+    kernel ``key`` called with the types ``sig`` calls its largest parts with: ``{name: [types,
+    ...]}`` for ``stage1``, ``stage`` (twice: the literal block of k2 and of k3), ``stage4`` and
+    ``_load_run``, ``_record`` and ``_finish`` (``tests/test_kernel_policy.py`` checks them against
+    a compile of the kernel)."""
+    from numba.core import types
+
+    from .engine import layout
+
+    tk, ek, lk, width, wk = key
+    a = sig[0]
+    i, f = types.int64, types.float64
+    W = types.Array(f, 1, "C")
+    zeros = types.UniTuple(f, width)
+    kinds = (types.literal(tk), types.literal(wk), types.literal(ek), types.literal(lk))
+    head = (i, W, a, zeros)
+    return {"stage1": [head + kinds + (f,) * 5],
+            "stage": [head + (types.literal(layout.B_K2), f, f) + kinds,
+                      head + (types.literal(layout.B_K3), f, f) + kinds],
+            "stage4": [head + kinds],
+            "_load_run": [(i, i, W, i, a, zeros, i, types.literal(tk), types.literal(ek))],
+            "_record": [head + (f, types.literal(tk), types.literal(ek), sig[1])],
+            "_finish": [head + (f, i, i, types.literal(ek), i, sig[2], sig[3])]}
+
+
+#: which parts the second process compiles (the others, here, in the meantime: about as long)
+SECOND_PROCESS_PARTS = ("stage1", "_record", "_finish")
+
+
+def compile_halves(key: tuple, sig: tuple) -> bool:
+    """Compile the largest parts of the lane loop of the fixed-kinds kernel ``key`` (called with
+    the types ``sig``) into the disk cache on both cores: :data:`SECOND_PROCESS_PARTS` in a second
+    process, the others here meanwhile, then wait for it. The kernel's own compile afterwards loads
+    them from the cache (numba looks there before it compiles) and compiles what is left: the same
+    kernel, bit for bit, from a first compile some two thirds as long on two cores. Returns whether
+    the second process ran to its end (if not, the kernel's compile does its part)."""
+    if not halves_enabled():
+        return False
+    from .engine import lanes
+
+    try:
+        parts = lane_signatures(key, sig)
+        payload = base64.b64encode(pickle.dumps({k: parts[k] for k in SECOND_PROCESS_PARTS})).decode()
+        proc = subprocess.Popen([sys.executable, "-m", "loiter._kernels", "--parts", payload],
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except Exception as exc:  # noqa: BLE001 -- the kernel's own compile does it all then
+        log.debug("no second process for the first compile: %s", exc)
+        return False
+    try:
+        for name in (n for n in parts if n not in SECOND_PROCESS_PARTS):
+            for s in parts[name]:
+                try:
+                    getattr(lanes, name).compile(s)
+                except Exception as exc:  # noqa: BLE001 -- types the kernel does not use: it compiles its own
+                    log.debug("compile_halves: %s%s: %s", name, s, exc)
+    finally:
+        _t = time.perf_counter()
+        code = proc.wait()
+        log.debug("compile_halves: waited %.2f s for the second process", time.perf_counter() - _t)
+    return code == 0
 
 
 _LABEL = {"generic": "generic kernel", "fixed_kinds": "kernel for this scenario's component kinds",
@@ -331,7 +412,15 @@ def _spawn(key: tuple, args: tuple, kernel_of):
 
 def _main(argv: list[str]) -> int:
     """``python -m loiter._kernels LOCK TK EK LK WIDTH WK SIG`` (a fixed-kinds kernel) or ``LOCK
-    generic WIDTH SIG``: compile into the disk cache, then remove LOCK."""
+    generic WIDTH SIG``: compile into the disk cache, then remove LOCK; ``--parts SIGS``: the parts
+    of a lane loop :func:`compile_halves` hands to a second process."""
+    if argv[0] == "--parts":  # compile_halves' second process
+        from .engine import lanes
+
+        for name, sigs in pickle.loads(base64.b64decode(argv[1])).items():
+            for s in sigs:
+                getattr(lanes, name).compile(s)
+        return 0
     lock, *key, payload = argv
     try:
         os.nice(10)
