@@ -98,7 +98,7 @@ def test_with_nothing_compiled_the_fixed_kinds_kernel_is_compiled_first(fakes):
 def test_a_kernel_for_kinds_from_nothing_compiles_its_lane_loop_on_both_cores(fakes, monkeypatch):
     """The lane loop is the same for both twins: it is split across two processes only when neither
     twin is ready, and never for the generic kernel."""
-    generic, fixed, ready, started, serial = fakes
+    generic, fixed, ready, _started, serial = fakes
     halves = []
     monkeypatch.setattr(_kernels, "compile_halves", lambda key, sig: halves.append(key))
     assert _kernels.choose(0, 1, 1, 1.0, _runs(1)) is serial and halves == [engine.kernels.fixed_key(0, 1, 1)]

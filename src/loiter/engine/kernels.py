@@ -19,7 +19,6 @@ import inspect
 import types
 
 import numba
-import numpy as np
 from numba import prange
 
 from .._jit import jit
