@@ -162,8 +162,8 @@ class Batch:
             if kernel is None:  # the policy: loiter._kernels
                 kernel = _kernels.choose(pre.tk, pre.ek, pre.lk, n * pre.n_steps, args, fixed_kinds, width=pre.width,
                                          wk=pre.wk)
-                fixed = engine.kernel_for(pre.tk, pre.ek, pre.lk, pre.width, pre.wk)
-                self.last_kernel = "fixed_kinds" if kernel is fixed else "generic"
+                generic = engine.generic_kernel(engine.kernels.DEFAULT_WIDTH if pre.width is None else pre.width)
+                self.last_kernel = "generic" if kernel is generic else "fixed_kinds"  # or its serial twin
             kernel(*args)
             met[sub], status[sub] = m, st
 
