@@ -82,7 +82,9 @@ def starts(n: int, seed: int = 0):
 
 
 def _repeats(n: int) -> int:
-    return 3 if n <= 10_000 else 1
+    """Timed runs per size, the best kept: a run of N = 100 lasts milliseconds, so one scheduling
+    hiccup of the shared machine would set its figure."""
+    return 10 if n <= 1_000 else 3 if n <= 10_000 else 1
 
 
 def bench_engine(b: Batch, fixed_kinds: bool | None = None) -> tuple[float, str]:

@@ -115,12 +115,12 @@ class Batch:
     def initial_states(self, run_ids: np.ndarray) -> np.ndarray:
         """Engine state rows for the given runs (the estimate follows the scenario's ``[estimate]``)."""
         R = self.pre.norm.length
-        sc = self.scenario.replace(**{"initial.position": [[float(x * R), float(y * R)] for x, y in
-                                                            zip(self.xt0[run_ids], self.yt0[run_ids])] or [[0.0, 0.0]],
-                                      "initial.heading": 0.0})
+        ids = np.asarray(run_ids)
+        pos = np.stack([self.xt0[ids] * R, self.yt0[ids] * R], axis=1) if ids.size else np.zeros((1, 2))
         from .simulate import initial_states
 
-        return initial_states(sc, sc.guidance)
+        # heading 0 for every start, as a scenario with these positions would give them
+        return initial_states(self.scenario, self.scenario.guidance, (pos, np.zeros(len(pos))))
 
     def run(self, run_ids=None, *, early_stop: bool = True, hold: float | None = None,
             tol: float | None = None, capture_tol: float | None = None,

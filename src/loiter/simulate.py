@@ -418,10 +418,12 @@ class Prepared:
         return engine.run_args(**base)
 
 
-def initial_states(sc: Scenario, law) -> np.ndarray:
-    """The engine's initial state rows (normalised) for the scenario's batch of starts."""
+def initial_states(sc: Scenario, law, starts: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """The engine's initial state rows (normalised) for the scenario's batch of starts, or for
+    ``starts``: positions (n, 2) [m] and headings (n,) [rad] in place of ``sc.initial``'s (what
+    :meth:`loiter.batch.Batch.initial_states` gives, without validating a scenario per call)."""
     norm = sc.normalisation()
-    pos, head = sc.initial.arrays()
+    pos, head = sc.initial.arrays() if starts is None else starts
     n = len(head)
     y0 = np.zeros((n, engine.state_width(sc.observer.n_states)))
     y0[:, engine.IX:engine.IY + 1] = pos / norm.length
