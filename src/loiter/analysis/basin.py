@@ -75,8 +75,9 @@ class BasinSpec(Frozen):
         ids = np.arange(index * self.chunk_size, min((index + 1) * self.chunk_size, self.n_runs))
         alpha, xt0, yt0 = self.runs(ids)
         batch = Batch(self.scenario, xt0, yt0, fields={"observer.alpha": alpha}, run_ids=ids)
-        # the kernel is chosen for the whole sweep, not the chunk (the numbers are the same either way)
-        met, status = batch.run(fixed_kinds=self.n_runs * batch.pre.n_steps >= FIXED_KINDS_MIN_WORK)
+        # a large sweep compiles the kernel for its kinds whatever the chunk's size; a small one leaves
+        # it to the policy (loiter._kernels; the numbers are the same either way)
+        met, status = batch.run(fixed_kinds=True if self.n_runs * batch.pre.n_steps >= FIXED_KINDS_MIN_WORK else None)
         data = {"status": ("run", status)}  # the engine's metrics are normalised (R, R/v)
         for name in _KEEP:
             data[name] = ("run", met[:, layout.MET_FIELDS.index(name)])

@@ -279,9 +279,10 @@ class MonteCarloSpec(Frozen):
         tab = {k: v[ids] for k, v in self.table().items()}
         fields = {k: v for k, v in tab.items() if k not in ("xt0", "yt0")}
         batch = Batch(self.scenario, tab["xt0"], tab["yt0"], fields=fields, run_ids=ids)
-        # the kernel is chosen for the whole sweep, not the chunk (the numbers are the same either way)
+        # a large sweep compiles the kernel for its kinds whatever the chunk's size; a small one leaves
+        # it to the policy (loiter._kernels; the numbers are the same either way)
         met, status = batch.run(early_stop=False,
-                                fixed_kinds=self.runs * batch.pre.n_steps >= FIXED_KINDS_MIN_WORK)
+                                fixed_kinds=True if self.runs * batch.pre.n_steps >= FIXED_KINDS_MIN_WORK else None)
         R, T = batch.pre.norm.length, batch.pre.norm.time
         data = {"status": ("run", status),
                 "settle_time": ("run", met[:, layout.MET_FIELDS.index("settle_time")] * T, {"units": "s"}),
