@@ -375,3 +375,37 @@ def test_a_first_compile_puts_half_the_lane_loop_in_a_second_process(tmp_path):
             assert p["hits"] == p["asked"] and p["misses"] == 0, (name, p)
         else:
             assert p["hits"] == 0 and p["misses"] == p["asked"], (name, p)
+
+
+def test_the_generic_kernels_background_compile_is_one_the_compiler_process_understands(tmp_path, monkeypatch):
+    """The command line a background compile of the generic kernel starts, fed to the compiler
+    process's own entry point (with the kernel faked: no 55 s compile here): it compiles the
+    generic kernel of the width asked for, for the argument types, and removes its lock."""
+    import types
+
+    calls = []
+
+    class _Proc:
+        pid = os.getpid()
+
+    def popen(argv, **kwargs):
+        calls.append(argv)
+        return _Proc()
+
+    monkeypatch.setenv("LOITER_BACKGROUND_COMPILE", "1")
+    monkeypatch.setattr(_kernels, "_BACKGROUND", {})
+    monkeypatch.setattr(_kernels, "_lock_path", lambda: tmp_path / "compiling.lock")
+    monkeypatch.setattr(_kernels.subprocess, "Popen", popen)
+    monkeypatch.setattr(_kernels, "_alive", lambda pid: False)
+    fake = _Fake()
+    monkeypatch.setattr(engine, "generic_kernel", lambda width: types.SimpleNamespace(
+        typeof_pyval=fake.typeof_pyval, compile=lambda sig: fake.compiled.append((width, sig))))
+    monkeypatch.setattr(_kernels, "_record", lambda name, cpu_s: None)
+    monkeypatch.setattr(_kernels.os, "nice", lambda inc: 0)  # the entry point renices its process
+    assert _kernels.compile_generic_in_background((1.0, 2), width=21) is not None
+    assert _kernels.compile_generic_in_background((1.0, 2), width=21) is None  # once per process and kernel
+    argv = calls[0]
+    assert argv[1:3] == ["-m", "loiter._kernels"] and argv[4:6] == ["generic", "21"]
+    assert (tmp_path / "compiling.lock").read_text().split()[0] == str(os.getpid())
+    assert _kernels._main(argv[3:]) == 0
+    assert fake.compiled == [(21, ("float", "int"))] and not (tmp_path / "compiling.lock").exists()
