@@ -19,8 +19,9 @@ numba's parallel loop, for a batch of one group of lanes). All are cached on dis
    at low priority, one at a time; ``LOITER_BACKGROUND_COMPILE=0`` turns it off);
 4. otherwise (a fresh install, an edited component, a large job): the kernel for these kinds is
    compiled now, one line saying so — the cheapest compile there is, since it holds only these
-   components (about 17 s of CPU from nothing on a 2-core AMD EPYC, 14 s for the serial one,
-   against about 55 s for the generic kernel, which holds them all). A small job of more than one
+   components (about 15 s of one core from nothing on a 2-core AMD EPYC for the default
+   simulate's serial kernel, 12 s of wall with the lane loop compiled on both cores,
+   :func:`compile_halves`; about 55 s for the generic kernel, which holds them all). A small job of more than one
    group also starts the generic kernel's compile in the background: a command that meets many
    combinations of kinds (``loiter compare``) compiles each one's kernel only until then.
 
@@ -47,15 +48,16 @@ from numba.core.event import Listener
 
 log = logging.getLogger("loiter")
 
-#: trajectory-steps from which a job compiles the fixed-kinds kernel at once rather than run the
-#: generic one: the fixed-kinds compile costs about 8 s of CPU after the generic kernel is loaded
-#: (measured on a 2-core AMD EPYC), in which the generic kernel integrates ~5e7 trajectory-steps
+#: trajectory-steps from which a job compiles the kernel for its kinds at once rather than run the
+#: generic one (when that is ready): such a compile takes some 10–15 s on a 2-core AMD EPYC, in which
+#: the generic kernel integrates 1e8–2e8 trajectory-steps (1.3–1.6e7 per second there), so the
+#: threshold errs towards compiling: the kinds' kernel serves every later run of these kinds
 COMPILE_NOW_WORK = 5e7
 
 #: CPU seconds a compile takes from nothing when this machine has no record of it yet (2-core AMD
 #: EPYC, docs/batch-engine.md "Where the time goes"); a kernel for other kinds after a first one
 #: takes somewhat less (the functions that do not depend on the kinds are in the disk cache)
-DEFAULT_COMPILE_CPU_S = {"generic": 55.0, "fixed_kinds": 17.0, "fixed_kinds_serial": 14.0}
+DEFAULT_COMPILE_CPU_S = {"generic": 55.0, "fixed_kinds": 17.0, "fixed_kinds_serial": 15.0}
 
 _BACKGROUND: dict = {}
 

@@ -410,6 +410,9 @@ def workspace(r0, r1, a, zeros):
     return np.zeros((ring_row(len(zeros)) + 2 * n_ring) * LANES)
 
 
+# called once per group of runs, so not inlined into the kernels around it (where LLVM would
+# optimise the whole lane loop once more; the difference was within the noise of the compile times
+# measured here, docs/batch-engine.md)
 @jit(forceinline=False)
 def run_group(W, r0, r1, a, zeros, tk, wk, ek, lk, rec, met, status):
     """Integrate runs ``r0 .. r1-1`` of ``a`` (:class:`.layout.RunArgs`) in the lanes of one thread,
