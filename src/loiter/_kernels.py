@@ -104,19 +104,19 @@ def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: boo
     from . import engine
 
     fixed = engine.kernel_for(tk, ek, lk, width, wk)
+    serial = engine.kernel_for(tk, ek, lk, width, wk, serial=True)
     generic = engine.generic_kernel(engine.kernels.DEFAULT_WIDTH if width is None else width)
     n = batch_size(args)
     if fixed_kinds is None:
         one_group = n is not None and n <= engine.LANES
-        serial = engine.kernel_for(tk, ek, lk, width, wk, serial=True) if one_group else None
-        for k in (serial, fixed):
-            if k is not None and is_ready(k, args):
+        for k in ((serial, fixed) if one_group else (fixed,)):
+            if is_ready(k, args):
                 return k
         generic_ready = is_ready(generic, args)
         if generic_ready and work < COMPILE_NOW_WORK:
             compile_in_background(tk, ek, lk, args, width, wk)
             return generic
-        if serial is not None:
+        if one_group:
             kernel, name = serial, "fixed_kinds_serial"
         else:
             kernel, name = fixed, "fixed_kinds"
@@ -129,13 +129,13 @@ def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: boo
     else:
         kernel, name = generic, "generic"
     if not is_ready(kernel, args):
-        # a kernel for these kinds from nothing (neither twin on disk): its lane loop on both cores
-        halves = kernel is not generic and not (is_ready(fixed, args) or is_ready(
-            engine.kernel_for(tk, ek, lk, width, wk, serial=True), args))
+        sig = signature(kernel, args)
+        # a kernel for these kinds from nothing (its twin not on disk either): its lane loop on both cores
+        halves = kernel is not generic and not any(is_ready(k, args) for k in (fixed, serial) if k is not kernel)
         with announce(name, f"the batch engine's {_LABEL[name]}"):
             if halves:
-                compile_halves(engine.kernels.fixed_key(tk, ek, lk, width, wk), signature(kernel, args))
-            kernel.compile(signature(kernel, args))
+                compile_halves(engine.kernels.fixed_key(tk, ek, lk, width, wk), sig)
+            kernel.compile(sig)
     return kernel
 
 
@@ -147,9 +147,7 @@ def halves_enabled() -> bool:
     package (a second process would not have them) or without the disk cache."""
     from . import _jit
 
-    if os.environ.get("LOITER_COMPILE_HALVES", "1").strip().lower() in ("0", "false", "no", "off"):
-        return False
-    return not (_jit._EXTERNAL or _jit._IDENTITIES or _jit._NO_DISK_CACHE)
+    return _switched_on("LOITER_COMPILE_HALVES") and not (_jit._EXTERNAL or _jit._IDENTITIES or _jit._NO_DISK_CACHE)
 
 
 def lane_signatures(key: tuple, sig: tuple) -> dict:
@@ -209,9 +207,9 @@ def compile_halves(key: tuple, sig: tuple) -> bool:
                 except Exception as exc:  # noqa: BLE001 -- types the kernel does not use: it compiles its own
                     log.debug("compile_halves: %s%s: %s", name, s, exc)
     finally:
-        _t = time.perf_counter()
+        t0 = time.perf_counter()
         code = proc.wait()
-        log.debug("compile_halves: waited %.2f s for the second process", time.perf_counter() - _t)
+        log.debug("compile_halves: waited %.2f s for the second process", time.perf_counter() - t0)
     return code == 0
 
 
@@ -358,8 +356,13 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _switched_on(variable: str) -> bool:
+    """An on/off environment variable, on unless set to 0, false, no or off."""
+    return os.environ.get(variable, "1").strip().lower() not in ("0", "false", "no", "off")
+
+
 def background_enabled() -> bool:
-    return os.environ.get("LOITER_BACKGROUND_COMPILE", "1").strip().lower() not in ("0", "false", "no", "off")
+    return _switched_on("LOITER_BACKGROUND_COMPILE")
 
 
 def compile_in_background(tk: int, ek: int, lk: int, args: tuple, width: int | None = None,
