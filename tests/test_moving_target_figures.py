@@ -40,8 +40,10 @@ def test_the_suite_ships_the_moving_target_rows_on_every_scenario():
 
 def _straight_then_loiter():
     """A fixed target 8 R ahead, the drone heading at it, no weave: the fast law on the poor early
-    estimate wanders, flies a straight leg into the circle, then the loiter turns."""
-    ob = {**SUITE_OBSERVER, "weave_amplitude": 0.0}
+    estimate wanders, flies a straight leg into the circle, then the loiter turns. (The leg's length
+    depends on the estimate's path: θ = 0.5, the observer's default, gives about 16 s; the suite's
+    0.35 only 8 s.)"""
+    ob = {**SUITE_OBSERVER, "weave_amplitude": 0.0, "theta": 0.5}
     return Scenario().replace(vehicle=SUITE_VEHICLE, observer=ob, guidance={"law": "fast", "radius": "200 m"},
                               **{"initial.position": [[-1600.0, 0.0]], "initial.heading": [0.0],
                                  "run.horizon": "400 s", "run.dt": "0.025 s", "run.stride": 40})
@@ -125,8 +127,8 @@ dropout = 0.05
 """
 
 
-def _suite(tmp_path, scenarios: str):
-    ob = "{ " + ", ".join(f"{k} = {v!r}" if isinstance(v, str) else f"{k} = {v}" for k, v in SUITE_OBSERVER.items()) + " }"
+def _suite(tmp_path, scenarios: str, observer: dict = SUITE_OBSERVER):
+    ob = "{ " + ", ".join(f"{k} = {v!r}" if isinstance(v, str) else f"{k} = {v}" for k, v in observer.items()) + " }"
     path = tmp_path / "suite.toml"
     path.write_text(_SMALL_SUITE % (ob.replace("'", '"'), scenarios))
     return path
@@ -200,20 +202,20 @@ def test_full_suite_figures_of_the_moving_target_observer(tmp_path):
             enumerate(zip(ds["scenario"].values, ds["law"].values, ds["observer"].values))}
     S = lambda f, key: float(ds[f"summary_{f}"].values[cell[key]])
     # (steady mean error [m], t50, t90 [s], velocity information at the end)
-    expected = {"target-0.1-sensor": (0.20, 160.0, 194.0, 5.91), "target-0.2-sensor": (0.20, 166.0, 192.0, 5.16),
-                "target-0.3-sensor": (0.20, 157.0, 209.0, 5.23), "wind-0.2-sensor": (0.20, 166.0, 192.0, 5.16)}
+    expected = {"target-0.1-sensor": (0.193, 157.7, 180.3, 26.76), "target-0.2-sensor": (0.194, 160.7, 192.8, 24.52),
+                "target-0.3-sensor": (0.196, 157.5, 206.7, 23.99), "wind-0.2-sensor": (0.194, 160.7, 192.8, 24.52)}
     for name, (err, t50, t90, info) in expected.items():
         key = (name, "fast", "moving_target")
         assert S("failed", key) == 0.0, name
         assert S("steady_mean_error", key) == pytest.approx(err, abs=0.005), name
-        assert S("saturated_fraction", key) == pytest.approx(0.011, abs=0.001), name
+        assert S("saturated_fraction", key) == pytest.approx(0.0097, abs=0.0006), name
         assert S("settle_time_median", key) == pytest.approx(t50, abs=0.5), name
         assert S("settle_time_p90", key) == pytest.approx(t90, abs=0.5), name
-        assert S("final_velocity_error", key) == pytest.approx(0.007, abs=0.0005), name
+        assert S("final_velocity_error", key) == pytest.approx(0.0035, abs=0.0004), name
         assert S("velocity_information", key) == pytest.approx(info, abs=0.005), name
     baseline = S("settle_time_median", ("target-0.3", "sliding_mode", "differentiator"))
     assert baseline == pytest.approx(157.0, abs=0.5)
-    assert S("settle_time_median", ("target-0.3", "fast", "moving_target")) == pytest.approx(157.0, abs=0.5)
+    assert S("settle_time_median", ("target-0.3", "fast", "moving_target")) == pytest.approx(154.7, abs=0.5)
 
 
 _CIRCLE = """[[scenarios]]
@@ -234,12 +236,15 @@ def test_circling_target_with_the_acceleration_model_is_not_held_within_5_m(tmp_
     observers with the suite's settings, the latter with and without the acceleration term in the
     command (``a_max = 0``): none holds the 5 % band; the acceleration model halves the steady error,
     the acceleration term takes off a little more and leaves about 16.5 m (the figure asked for, 5 m,
-    is not met)."""
-    path = _suite(tmp_path, _CIRCLE)
+    is not met). They fly θ = 0.5, the observer's default: the suite's longer memory (0.35, chosen
+    for a target of constant velocity) makes the circling target's error larger
+    (``test_the_circling_target_is_limited_by_the_estimate_not_by_the_guidance``)."""
+    observer = SUITE_OBSERVER | {"theta": 0.5}
+    path = _suite(tmp_path, _CIRCLE, observer)
     text = path.read_text()
 
     def line(over):
-        d = SUITE_OBSERVER | over
+        d = observer | over
         return "{ " + ", ".join(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v}" for k, v in d.items()) + " }"
 
     text = text.replace("[laws]", f"moving_target_ca = {line({'target_model': 'constant_acceleration'})}\n"
@@ -291,7 +296,8 @@ def test_the_design_variants_on_the_hardest_cell(tmp_path):
         "a1T4": ({"weave_amplitude": 1.0, "weave_period": 4.0}, (168, 256, 149)),
         "a1T4s0": ({"weave_amplitude": 1.0, "weave_period": 4.0, "s0": 0.01}, (162, 243, 140)),
         "a1T4s0b2": ({"weave_amplitude": 1.0, "weave_period": 4.0, "s0": 0.01, "weave_below": 2.0}, (158, 205, 138)),
-        "suite": ({k: v for k, v in SUITE_OBSERVER.items() if k != "kind"}, (157, 209, 138)),
+        "a1T4s0b3": ({"weave_amplitude": 1.0, "weave_period": 4.0, "s0": 0.01, "weave_below": 3.0}, (157, 209, 138)),
+        "suite": ({k: v for k, v in SUITE_OBSERVER.items() if k != "kind"}, (158, 207, 139)),
         "trust": ({"weave_amplitude": 1.0, "weave_period": 4.0, "s0": 0.01, "weave_below": 2.0,
                    "velocity_trust": 1.0}, (166, 242, 150)),
     }
@@ -320,16 +326,34 @@ def test_the_velocity_estimate_one_revolution_after_capture_at_full_size(tmp_pat
     fl, _, _ = moving_target_flights(None, tmp_path, quick=False)
     n = velocity_numbers(fl)
     assert n["runs"] == 32 and n["converged"] == 32
-    assert n["velocity_error_after_revolution_median_m_per_s"] == pytest.approx(0.025, abs=0.002)
-    assert n["velocity_error_after_revolution_max_m_per_s"] == pytest.approx(0.172, abs=0.005)
-    assert n["velocity_error_final_max_m_per_s"] == pytest.approx(0.017, abs=0.001)
-    # the worst run one revolution after its capture is still in the estimator's transient: its velocity
-    # information has not built up in the loiter yet; two revolutions after, every run is within 0.1 m/s
-    assert n["info_after_revolution_of_worst"] == pytest.approx(0.29, abs=0.01)
-    assert n["info_after_revolution_median"] == pytest.approx(3.40, abs=0.05)
-    assert n["velocity_error_after_two_revolutions_max_m_per_s"] == pytest.approx(0.021, abs=0.002)
-    assert n["info_straight_median"] == pytest.approx(0.28, abs=0.01)
-    assert n["info_turning_median"] == pytest.approx(5.1, abs=0.05)
+    assert n["velocity_error_after_revolution_median_m_per_s"] == pytest.approx(0.027, abs=0.002)
+    # the figure asked for: within 0.1 m/s in every run one revolution after its capture
+    assert n["velocity_error_after_revolution_max_m_per_s"] == pytest.approx(0.084, abs=0.005)
+    assert n["velocity_error_after_revolution_max_m_per_s"] < 0.1
+    assert n["velocity_error_final_max_m_per_s"] == pytest.approx(0.0091, abs=0.001)
+    assert n["info_after_revolution_of_worst"] == pytest.approx(8.5, abs=0.1)
+    assert n["info_after_revolution_median"] == pytest.approx(16.9, abs=0.1)
+    assert n["velocity_error_after_two_revolutions_max_m_per_s"] == pytest.approx(0.018, abs=0.002)
+    assert n["info_straight_median"] == pytest.approx(3.72, abs=0.05)
+    assert n["info_turning_median"] == pytest.approx(24.2, abs=0.2)
+
+
+@pytest.mark.slow
+def test_the_velocity_one_revolution_after_capture_on_other_noise_draws(tmp_path):
+    """docs/moving-target.md: the same 32 starts with three other sets of noise draws (runs 32–63,
+    64–95, 96–127 of the cell), with the suite's forgetting rate θ = 0.35 and with the observer's
+    default 0.5: the worst run's velocity error one revolution after capture [m/s]. θ = 0.35 halves
+    it, and on two of the three other draws it sits just above 0.1 m/s: the figure is met on the
+    suite's draws without a margin over other draws."""
+    text = default_suite_path().read_text()
+    assert "theta = 0.35, " in text
+    half = tmp_path / "theta-0.5.toml"
+    half.write_text(text.replace("theta = 0.35, ", ""))
+    expected = {0.35: (0.084, 0.112, 0.101, 0.084), 0.5: (0.172, 0.181, 0.196, 0.228)}
+    for theta, path in ((0.35, None), (0.5, half)):
+        got = tuple(velocity_numbers(moving_target_flights(path, tmp_path / f"{theta}-{k}", noise_offset=32 * k)[0])
+                    ["velocity_error_after_revolution_max_m_per_s"] for k in range(4))
+        assert got == pytest.approx(expected[theta], abs=0.002), theta
 
 
 def _circling_flight(theta: float, a_max: float = 0.1, floor: float = 1e-3):
@@ -390,8 +414,8 @@ def test_time_to_the_band_against_the_best_range_only_baseline():
         base = [v for (law, ob), v in t.items() if ob not in ("truth (full state)", "moving_target")]
         assert len(base) == 29 and min(base) == math.inf, scenario
         assert t[("fast", "moving_target")] < 170.0, scenario
-    expected = {"target-0.1": (155.0, 156.0), "target-0.2": (155.0, 156.0), "target-0.3": (157.0, 157.0),
-                "wind-0.2": (155.0, 156.0)}
+    expected = {"target-0.1": (156.0, 156.0), "target-0.2": (156.0, 156.0), "target-0.3": (155.0, 157.0),
+                "wind-0.2": (156.0, 156.0)}
     for scenario, (mine, best) in expected.items():
         t = _documented_t50(scenario)
         base = {k: v for k, v in t.items() if k[1] not in ("truth (full state)", "moving_target")}
@@ -400,9 +424,9 @@ def test_time_to_the_band_against_the_best_range_only_baseline():
     # time_optimal behind the observer: faster with the exact range, slower with the sensor
     assert [_documented_t50(s)[("time_optimal", "moving_target")] for s in
             ("target-0.1", "target-0.2", "target-0.3", "target-0.1-sensor", "target-0.2-sensor", "target-0.3-sensor",
-             "wind-0.2-sensor")] == [148.0, 150.0, 145.0, 161.0, 176.0, 172.0, 176.0]
+             "wind-0.2-sensor")] == [147.0, 143.0, 151.0, 164.0, 163.0, 175.0, 163.0]
     # a fixed target: the observer's transient against the fixed-target observers' best
-    for scenario, (mine, best) in {"far": (154.0, 78.0), "range-sensor": (163.0, 81.0)}.items():
+    for scenario, (mine, best) in {"far": (156.0, 78.0), "range-sensor": (157.0, 81.0)}.items():
         t = _documented_t50(scenario)
         base = {k: v for k, v in t.items() if k[1] not in ("truth (full state)", "moving_target")}
         assert t[("fast", "moving_target")] == mine and min(base.values()) == best == t[("fast", "ekf")], scenario

@@ -98,9 +98,12 @@ def error_curves(ds) -> dict:
     return out
 
 
-def moving_target_flights(suite_path, out_dir: str | Path, *, quick: bool = False, compare_nc: Path | None = None):
+def moving_target_flights(suite_path, out_dir: str | Path, *, quick: bool = False, compare_nc: Path | None = None,
+                          noise_offset: int = 0):
     """Fly the suite's cell ``target-0.3-sensor`` / ``fast`` / ``moving_target`` from its starts
-    (``quick``: the quick mode's) with a recording every :data:`RECORD_S`; write
+    (``quick``: the quick mode's) with a recording every :data:`RECORD_S` (start ``i`` as run
+    ``i + noise_offset`` of the cell: 0, the comparison's noise draws; another offset, other draws
+    from the same starts); write
     ``moving_target_flights.nc``, ``moving_target_velocity.png`` and, given the comparison's dataset
     ``compare_nc``, ``moving_target_error.png``. Returns ``(flights dataset, curves or None, paths)``."""
     import xarray as xr
@@ -126,7 +129,7 @@ def moving_target_flights(suite_path, out_dir: str | Path, *, quick: bool = Fals
         tv = (entry.target_speed * v * math.cos(direction[i]), entry.target_speed * v * math.sin(direction[i]))
         si = sc.replace(**{"initial.position": [[xt0[i] * R, yt0[i] * R]], "initial.heading": [0.0],
                            "target": {"kind": "constant_velocity", "velocity": list(tv)}, "run.stride": stride})
-        ds = _fly(si, i)
+        ds = _fly(si, i + noise_offset)
         keep = ["x", "y", "target_x", "target_y", "circle_dist", "w", "target_vx_est", "target_vy_est",
                 "velocity_information", "settle_time", "status"]
         d = ds[keep].isel(run=0).drop_vars("run")
