@@ -1,7 +1,9 @@
 """`loiter compare`: the suite file, the quick run, the table, and what the comparison must show.
 
-One quick run of the shipped suite (2 starts per cell, the full horizon; ~20 s on 2 cores) is
-shared by the tests of the table and by the sanity checks of its content.
+One quick run (2 starts per cell, the full horizon) of five of the shipped suite's scenarios, the
+ones the content checks read (about a minute on one core, warm), is shared by the tests of the
+table and by the sanity checks of its content; the quick run of every scenario (about three
+minutes, the switching laws' step refinement most of it) is the slow test of the same checks.
 """
 
 from __future__ import annotations
@@ -23,9 +25,13 @@ SUITE = compare.default_suite_path()
 DATA = tomllib.loads(SUITE.read_text())
 
 
+#: the scenarios of the shared quick run: those the content checks below read
+QUICK_SCENARIOS = ("far", "target-0.1", "target-0.2", "target-0.3", "wind-0.2")
+
+
 @pytest.fixture(scope="module")
 def quick():
-    return compare.run_compare(quick=True)
+    return compare.run_compare(quick=True, scenarios=QUICK_SCENARIOS)
 
 
 def _cell(ds, scenario, law, observer):
@@ -136,9 +142,27 @@ def test_default_suite_missing_gives_a_clear_error(monkeypatch, tmp_path):
 # --- the quick run and its table ----------------------------------------------------------------
 
 def test_quick_run_has_every_cell_and_finite_numbers(quick):
-    ds = quick
+    _check_every_cell(quick, QUICK_SCENARIOS)
+
+
+@pytest.mark.slow
+def test_the_quick_run_of_every_scenario_has_every_cell_and_finite_numbers():
+    _check_every_cell(compare.run_compare(quick=True), None)
+
+
+def test_scenarios_outside_the_suite_are_refused_with_its_names():
+    with pytest.raises(ConfigError, match=r"^compare: scenarios: unknown 'nope' \(the suite 'compare' has: far, "):
+        compare.run_compare(quick=True, scenarios=["far", "nope"])
+    with pytest.raises(ConfigError, match=r"^compare: scenarios: none given"):
+        compare.run_compare(quick=True, scenarios=[])
+
+
+def _check_every_cell(ds, scenarios):
+    """The quick run ``ds`` of ``scenarios`` (None: all) has every cell of those scenarios in the
+    suite's order, and finite, consistent numbers."""
     suite = compare.load_suite()
-    expected = [(s.name, law, ob) for s in suite.scenarios for law, ob in suite.pairs()]
+    expected = [(s.name, law, ob) for s in suite.scenarios for law, ob in suite.pairs()
+                if scenarios is None or s.name in scenarios]
     got = list(zip(ds.scenario.values, ds.law.values, ds.observer.values))
     assert got == expected
     assert ds.sizes["run"] == suite.modes["quick"].starts
@@ -185,10 +209,9 @@ def test_markdown_and_csv_columns(quick, tmp_path):
     md = compare.format_markdown(quick)
     header = ("| law | observer | fail 5% | t50 5% [s] | t90 5% [s] | fail 20% | t50 20% [s] | mean err [m] "
               "| max err [m] | worst err [m] | u_rms/(v/R) | saturated | sign ch./min |")
-    suite = compare.load_suite()
-    assert md.count(header) == len(suite.scenarios)
-    for s in suite.scenarios:
-        assert f"### {s.name}\n" in md
+    assert md.count(header) == len(QUICK_SCENARIOS)
+    for name in QUICK_SCENARIOS:
+        assert f"### {name}\n" in md
     cells_md, motion_md = md.split("### The estimated target motion\n")  # then the moving-target cells' table
     rows = [ln for ln in cells_md.splitlines() if ln.startswith("| ") and not ln.startswith("| law ")]
     assert len(rows) == quick.sizes["cell"]
@@ -306,6 +329,21 @@ def test_command_writes_the_table(tmp_path):
     ds = xr.open_dataset(out / "compare.nc").load()
     assert ds.attrs["suite_name"] == "tiny" and ds.sizes == {"cell": 2, "run": 1}
     assert math.isfinite(float(ds.summary_settle_time_median.values[0]))
+
+
+def test_command_flies_only_the_scenarios_named(tmp_path):
+    suite = tmp_path / "tiny.toml"
+    suite.write_text(_TINY + '[[scenarios]]\nname = "near"\ndescription = "Tiny too."\nstarts = "far"\n')
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["compare", str(suite), "--out", str(out), "--quick", "--scenario", "near"])
+    assert res.exit_code == 0, res.output
+    assert "### near" in res.output and "### far" not in res.output
+    ds = xr.open_dataset(out / "compare.nc").load()
+    assert list(ds.scenario.values) == ["near", "near"]
+    res = CliRunner().invoke(main, ["compare", str(suite), "--out", str(tmp_path / "o2"), "--quick",
+                                    "--scenario", "sideways"])
+    assert res.exit_code == 2
+    assert "error: compare: scenarios: unknown 'sideways' (the suite 'tiny' has: far, near)" in res.output
 
 
 def test_command_reports_a_bad_suite_in_one_line(tmp_path):

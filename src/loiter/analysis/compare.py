@@ -261,8 +261,21 @@ def _summary(runs: dict[str, np.ndarray]) -> dict[str, float]:
     }
 
 
+def _only(suite, cells, scenarios) -> list:
+    """The cells of the named scenarios (``scenarios``: names of the suite's ``[[scenarios]]``)."""
+    from ..errors import ConfigError
+
+    names = [s.name for s in suite.scenarios]
+    wanted = [scenarios] if isinstance(scenarios, str) else list(scenarios)
+    unknown = [w for w in wanted if w not in names]
+    if unknown or not wanted:
+        what = f"unknown {', '.join(repr(u) for u in unknown)}" if unknown else "none given"
+        raise ConfigError(f"compare: scenarios: {what} (the suite {suite.name!r} has: {', '.join(names)})")
+    return [c for c in cells if c.scenario in set(wanted)]
+
+
 def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
-                progress: bool = False) -> xr.Dataset:
+                progress: bool = False, scenarios=None) -> xr.Dataset:
     """Fly every cell of the suite and return the per-run results and the per-cell summary.
 
     Parameters
@@ -273,6 +286,9 @@ def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
         Fly ``[modes.quick]`` (a few starts per cell, for smoke tests) instead of ``[modes.full]``.
     progress : bool
         Show a progress bar over the cells (on stderr).
+    scenarios : sequence of str, optional
+        Fly only the cells of these scenarios of the suite (in the suite's order; default: all).
+        A name the suite does not have raises :class:`loiter.ConfigError` naming the suite's.
 
     Returns
     -------
@@ -289,6 +305,8 @@ def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
     t0 = time.perf_counter()
     path = default_suite_path() if suite_path is None else Path(suite_path)
     suite, cells, text = _load(path)
+    if scenarios is not None:
+        cells = _only(suite, cells, scenarios)
     mode = "quick" if quick else "full"
     n = suite.modes[mode].starts
     entries = {s.name: s for s in suite.scenarios}

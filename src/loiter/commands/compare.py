@@ -18,13 +18,15 @@ from ._common import OutDir, out_options, show_progress, verbosity_options, wrot
               help="jsbsim: fly the suite on the 6-DOF aircraft and on the Dubins model side by side (default "
                    "suite: compare-6dof.toml; resumable: rerun into the same --out); default: the model the "
                    "suite's [base.vehicle] names.")
+@click.option("--scenario", "scenarios", multiple=True, metavar="NAME",
+              help="Fly only this scenario of the suite (repeat for several; default: all). Dubins suites only.")
 @click.option("--workers", type=click.IntRange(1, 256), default=2, show_default=True,
               help="Processes for the 6-DOF flights (--vehicle jsbsim).")
 @click.option("--no-progress", is_flag=True, help="Do not show the progress bar (it is shown only on a terminal).")
 @out_options("loiter-out/compare", "Folder for compare.md, compare.csv and compare.nc (with --vehicle jsbsim: "
                                    "compare-6dof.{md,csv,nc,png} and parts/ of the finished flights).")
 @verbosity_options
-def command(suite_path, quick, vehicle, workers, no_progress, out, force):
+def command(suite_path, quick, vehicle, scenarios, workers, no_progress, out, force):
     """Compare the paper's range-only method with the competing loiter laws on SUITE (a TOML file;
     default: the compare.toml shipped with the package, src/loiter/suites/ in a source tree).
 
@@ -42,6 +44,11 @@ def command(suite_path, quick, vehicle, workers, no_progress, out, force):
     from ..analysis.compare import default_suite_path
 
     six_dof = vehicle == "jsbsim" or (suite_path is not None and vehicle is None and _is_6dof(suite_path))
+    if six_dof and scenarios:
+        from ..errors import ConfigError
+
+        raise ConfigError("--scenario: the 6-DOF comparison (--vehicle jsbsim) flies its whole suite; "
+                          "--scenario selects scenarios of a Dubins suite")
     if six_dof:
         from ..aircraft import compare as c6
         from ..products.aircraft import compare_6dof
@@ -66,7 +73,8 @@ def command(suite_path, quick, vehicle, workers, no_progress, out, force):
 
     path = default_suite_path() if suite_path is None else suite_path
     with guard:
-        ds, doc, written = compare(path, out, quick=quick, progress=show_progress() and not no_progress)
+        ds, doc, written = compare(path, out, quick=quick, progress=show_progress() and not no_progress,
+                                   scenarios=scenarios or None)
     click.echo(doc.to_markdown() + "\n")
     wrote(*written)
     click.echo(f"{ds.sizes['cell']} cells x {ds.sizes['run']} starts in {ds.attrs['runtime_s']:.1f} s "

@@ -74,11 +74,13 @@ def laws(out_dir: str | Path, *, quick: bool = False, seed: int = 0):
     return ds, doc, [md, csv, write_netcdf(ds, out / "laws.nc")]
 
 
-def compare(suite_path: str | Path | None, out_dir: str | Path, *, quick: bool = False, progress: bool = False):
-    """The comparison on ``suite_path`` (default: the shipped suite): write ``compare.nc``,
-    ``compare.csv`` and ``compare.md`` into ``out_dir``. Returns ``(dataset, document, paths written)``."""
+def compare(suite_path: str | Path | None, out_dir: str | Path, *, quick: bool = False, progress: bool = False,
+            scenarios=None):
+    """The comparison on ``suite_path`` (default: the shipped suite; ``scenarios``: only those of its
+    scenarios): write ``compare.nc``, ``compare.csv`` and ``compare.md`` into ``out_dir``. Returns
+    ``(dataset, document, paths written)``."""
     mod = importlib.import_module("loiter.analysis.compare")
-    ds = mod.run_compare(suite_path, quick=quick, progress=progress)
+    ds = mod.run_compare(suite_path, quick=quick, progress=progress, scenarios=scenarios)
     return ds, mod.compare_document(ds), mod.write_outputs(ds, out_dir)
 
 
