@@ -331,6 +331,25 @@ def test_command_writes_the_table(tmp_path):
     assert math.isfinite(float(ds.summary_settle_time_median.values[0]))
 
 
+def test_cells_in_processes_give_the_same_dataset(tmp_path):
+    """``workers = 2``: the cells shared out among two spawned processes, each cell flown whole in one;
+    every variable is bitwise the same as in this process, and ``loiter compare``'s default is the
+    module's."""
+    suite = tmp_path / "tiny.toml"
+    suite.write_text(_TINY + '[[scenarios]]\nname = "moving"\ndescription = "Tiny, moving."\nstarts = "far"\n'
+                     "target_speed = 0.2\n")
+    one = compare.run_compare(suite, quick=True, workers=1)
+    two = compare.run_compare(suite, quick=True, workers=2)
+    assert one.sizes == two.sizes == {"cell": 4, "run": 1}
+    for name in list(one.data_vars) + list(one.coords):
+        np.testing.assert_array_equal(one[name].values, two[name].values, err_msg=name)
+    with pytest.raises(ConfigError, match=r"compare: workers: 0 \(allowed: an integer >= 1\)"):
+        compare.run_compare(suite, quick=True, workers=0)
+    from loiter.commands.compare import command
+
+    assert next(p for p in command.params if p.name == "workers").default == compare.DEFAULT_WORKERS
+
+
 def test_command_flies_only_the_scenarios_named(tmp_path):
     suite = tmp_path / "tiny.toml"
     suite.write_text(_TINY + '[[scenarios]]\nname = "near"\ndescription = "Tiny too."\nstarts = "far"\n')

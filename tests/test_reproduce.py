@@ -249,8 +249,8 @@ def test_compare_module_used_as_is(tmp_path, monkeypatch):
     mod = types.ModuleType("loiter.analysis.compare")
     calls = []
 
-    def run_compare(suite_path=None, *, quick=False, progress=False):
-        calls.append((suite_path, quick))
+    def run_compare(suite_path=None, *, quick=False, progress=False, scenarios=None, workers=1):
+        calls.append((suite_path, quick, scenarios, workers))
         return xr.Dataset({"summary_failed": ("cell", [0.0, 0.5])}, attrs={"seed": 7, "tolerance": 0.05})
 
     doc = Document((Block("table", table=Table("", ("law", "fail"), (("a", "0.5"),))),))
@@ -261,10 +261,11 @@ def test_compare_module_used_as_is(tmp_path, monkeypatch):
         return [out / "compare.md"]
 
     mod.run_compare, mod.compare_document, mod.write_outputs = run_compare, (lambda ds: doc), write_outputs
+    mod.DEFAULT_WORKERS = 3  # the step flies the recorded command's process count, the module's default
     monkeypatch.setitem(sys.modules, "loiter.analysis.compare", mod)
     m = reproduce(tmp_path, quick=True, only=["compare"], progress=False)
     (s,) = m["steps"]
-    assert s["status"] == "ok" and calls == [(None, True)]
+    assert s["status"] == "ok" and calls == [(None, True, None, 3)]
     assert s["seeds"] == {"seed": 7} and s["numbers"]["attrs"] == {"seed": 7, "tolerance": 0.05}
     assert s["tables"]["compare_0"]["rows"] == [["a", "0.5"]]
     assert (tmp_path / "compare" / "compare.md").is_file()

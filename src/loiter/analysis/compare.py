@@ -274,8 +274,47 @@ def _only(suite, cells, scenarios) -> list:
     return [c for c in cells if c.scenario in set(wanted)]
 
 
+# --- a pool of processes over the cells (run_compare(workers=...)) ---------------------------------
+#: processes of ``loiter compare`` (and of ``loiter reproduce``'s comparison): this machine's two cores
+DEFAULT_WORKERS = 2
+_WORKER: dict = {}
+
+
+def _worker_init(path: str, scenarios, n: int, threads: int) -> None:
+    """A pool process: the suite and its cells, read once (the same list, in the same order, as the
+    parent's), and its share of the cores for the engine's threads."""
+    import numba
+
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    suite, cells, _ = _load(Path(path))
+    if scenarios is not None:
+        cells = _only(suite, cells, scenarios)
+    _WORKER.update(suite=suite, cells=cells, entries={s.name: s for s in suite.scenarios}, n=n)
+
+
+def _worker_cell(i: int) -> dict[str, np.ndarray]:
+    w = _WORKER
+    cell = w["cells"][i]
+    return _run_cell(cell, w["suite"], w["entries"][cell.scenario], w["n"])
+
+
+def _cells_in_processes(path: Path, scenarios, cells: list, n: int, workers: int):
+    """The cells' runs (as :func:`_run_cell`), in order, from ``workers`` processes (spawned: the
+    engine's threads do not survive a fork). Each cell is flown whole in one process, so its numbers
+    are those of a flight in this one."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    workers = min(workers, len(cells))
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_worker_init,
+                             initargs=(str(path), scenarios, n, threads)) as pool:
+        yield from pool.map(_worker_cell, range(len(cells)))
+
+
 def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
-                progress: bool = False, scenarios=None) -> xr.Dataset:
+                progress: bool = False, scenarios=None, workers: int = 1) -> xr.Dataset:
     """Fly every cell of the suite and return the per-run results and the per-cell summary.
 
     Parameters
@@ -289,6 +328,10 @@ def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
     scenarios : sequence of str, optional
         Fly only the cells of these scenarios of the suite (in the suite's order; default: all).
         A name the suite does not have raises :class:`loiter.ConfigError` naming the suite's.
+    workers : int
+        Processes to fly the cells in (default 1: this process). Each cell is flown whole in one
+        process, so the dataset is the same whatever the number; with components registered from
+        outside the package (which a new process would not have) the cells are flown here.
 
     Returns
     -------
@@ -320,10 +363,18 @@ def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
         it = bar
     per_run: dict[str, list] = {}
     summary: dict[str, list] = {f: [] for f in SUMMARY_FIELDS}
-    for cell in it:
+    from .. import _jit
+
+    if int(workers) < 1:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"compare: workers: {workers!r} (allowed: an integer >= 1)")
+    pooled = int(workers) > 1 and len(cells) > 1 and not (_jit._EXTERNAL or _jit._IDENTITIES)
+    flown = (_cells_in_processes(path, scenarios, cells, n, int(workers)) if pooled
+             else (_run_cell(c, suite, entries[c.scenario], n) for c in cells))
+    for cell, runs in zip(it, flown):
         if bar is not None:
             bar.set_postfix_str(f"{cell.scenario} {cell.law}/{cell.observer}")
-        runs = _run_cell(cell, suite, entries[cell.scenario], n)
         for k, v in runs.items():
             per_run.setdefault(k, []).append(v)
         for k, v in _summary(runs).items():

@@ -21,7 +21,8 @@ from ._common import OutDir, out_options, show_progress, verbosity_options, wrot
 @click.option("--scenario", "scenarios", multiple=True, metavar="NAME",
               help="Fly only this scenario of the suite (repeat for several; default: all). Dubins suites only.")
 @click.option("--workers", type=click.IntRange(1, 256), default=2, show_default=True,
-              help="Processes for the 6-DOF flights (--vehicle jsbsim).")
+              help="Processes: the cells of a Dubins suite are shared out among them (each cell flown whole in "
+                   "one; the results do not depend on the number), the flights of --vehicle jsbsim likewise.")
 @click.option("--no-progress", is_flag=True, help="Do not show the progress bar (it is shown only on a terminal).")
 @out_options("loiter-out/compare", "Folder for compare.md, compare.csv and compare.nc (with --vehicle jsbsim: "
                                    "compare-6dof.{md,csv,nc,png} and parts/ of the finished flights).")
@@ -74,7 +75,7 @@ def command(suite_path, quick, vehicle, scenarios, workers, no_progress, out, fo
     path = default_suite_path() if suite_path is None else suite_path
     with guard:
         ds, doc, written = compare(path, out, quick=quick, progress=show_progress() and not no_progress,
-                                   scenarios=scenarios or None)
+                                   scenarios=scenarios or None, workers=workers)
     click.echo(doc.to_markdown() + "\n")
     wrote(*written)
     click.echo(f"{ds.sizes['cell']} cells x {ds.sizes['run']} starts in {ds.attrs['runtime_s']:.1f} s "

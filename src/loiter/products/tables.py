@@ -75,12 +75,13 @@ def laws(out_dir: str | Path, *, quick: bool = False, seed: int = 0):
 
 
 def compare(suite_path: str | Path | None, out_dir: str | Path, *, quick: bool = False, progress: bool = False,
-            scenarios=None):
+            scenarios=None, workers: int = 1):
     """The comparison on ``suite_path`` (default: the shipped suite; ``scenarios``: only those of its
-    scenarios): write ``compare.nc``, ``compare.csv`` and ``compare.md`` into ``out_dir``. Returns
-    ``(dataset, document, paths written)``."""
+    scenarios; ``workers``: processes, see :func:`loiter.analysis.compare.run_compare`): write
+    ``compare.nc``, ``compare.csv`` and ``compare.md`` into ``out_dir``. Returns ``(dataset,
+    document, paths written)``."""
     mod = importlib.import_module("loiter.analysis.compare")
-    ds = mod.run_compare(suite_path, quick=quick, progress=progress, scenarios=scenarios)
+    ds = mod.run_compare(suite_path, quick=quick, progress=progress, scenarios=scenarios, workers=workers)
     return ds, mod.compare_document(ds), mod.write_outputs(ds, out_dir)
 
 
@@ -116,7 +117,10 @@ def _step_compare(ctx: Context, rec: dict) -> DocumentResult:
     rec["params"] = {"suite_path": None, **kw}
     rec["seeds"] = {"note": "the suite's own seed (see its dataset)"}
     _optional_module("loiter.analysis.compare")
-    ds, doc, paths = compare(None, ctx.out / "compare", quick=bool(kw.get("quick")), progress=ctx.bars)
+    # the recorded command's process count, loiter compare's default (the dataset does not depend on it)
+    workers = importlib.import_module("loiter.analysis.compare").DEFAULT_WORKERS
+    ds, doc, paths = compare(None, ctx.out / "compare", quick=bool(kw.get("quick")), progress=ctx.bars,
+                             workers=workers)
     rec["outputs"] = [ctx.rel(p) for p in paths]
     found = {key: ds.attrs[key] for key in ("seed", "seeds") if key in ds.attrs}
     if found:
