@@ -30,8 +30,8 @@ class _StepChoice(click.Choice):
 
 @click.command(name="reproduce")
 @click.option("--quick", is_flag=True,
-              help="Small grids, few animation frames, the quick law and comparison tables (about 70 s on 2 cores "
-                   "once the kernels are cached; docs/reproduce.md).")
+              help="Small grids, few animation frames, the quick law and comparison tables (about 7 minutes the "
+                   "first time on 2 cores, 4 after; docs/reproduce.md).")
 @click.option("--only", "only", type=_StepChoice(), multiple=True,
               help="Run only this step (repeat for several).")
 @click.option("--skip", "skip", type=_StepChoice(), multiple=True, help="Leave this step out (repeatable).")
