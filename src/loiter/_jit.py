@@ -123,6 +123,12 @@ def key_on_components(objects, identity: str = "") -> None:
             d.enable_caching()
 
 
+def components_from_outside() -> bool:
+    """Whether components were registered from outside the package in this process (a new process
+    would not have them: it cannot compile or run their kernels)."""
+    return bool(_EXTERNAL or _IDENTITIES)
+
+
 def engine_compiled() -> bool:
     """Whether a function of the engine was compiled or loaded in this process (a component
     registered afterwards would be missing from its dispatch)."""

@@ -147,7 +147,7 @@ def halves_enabled() -> bool:
     package (a second process would not have them) or without the disk cache."""
     from . import _jit
 
-    return _switched_on("LOITER_COMPILE_HALVES") and not (_jit._EXTERNAL or _jit._IDENTITIES or _jit._NO_DISK_CACHE)
+    return _switched_on("LOITER_COMPILE_HALVES") and not (_jit.components_from_outside() or _jit._NO_DISK_CACHE)
 
 
 def lane_signatures(key: tuple, sig: tuple) -> dict:

@@ -271,7 +271,14 @@ def _only(suite, cells, scenarios) -> list:
     if unknown or not wanted:
         what = f"unknown {', '.join(repr(u) for u in unknown)}" if unknown else "none given"
         raise ConfigError(f"compare: scenarios: {what} (the suite {suite.name!r} has: {', '.join(names)})")
-    return [c for c in cells if c.scenario in set(wanted)]
+    keep = set(wanted)
+    return [c for c in cells if c.scenario in keep]
+
+
+def _load_cells(path: Path, scenarios) -> tuple:
+    """The suite at ``path``, its cells (those of ``scenarios`` only, unless None) and its text."""
+    suite, cells, text = _load(path)
+    return suite, (cells if scenarios is None else _only(suite, cells, scenarios)), text
 
 
 # --- a pool of processes over the cells (run_compare(workers=...)) ---------------------------------
@@ -286,9 +293,7 @@ def _worker_init(path: str, scenarios, n: int, threads: int) -> None:
     import numba
 
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    suite, cells, _ = _load(Path(path))
-    if scenarios is not None:
-        cells = _only(suite, cells, scenarios)
+    suite, cells, _ = _load_cells(Path(path), scenarios)
     _WORKER.update(suite=suite, cells=cells, entries={s.name: s for s in suite.scenarios}, n=n)
 
 
@@ -346,10 +351,12 @@ def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
         tolerances, the package version and the wall time are in the attributes.
     """
     t0 = time.perf_counter()
+    if int(workers) < 1:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"compare: workers: {workers!r} (allowed: an integer >= 1)")
     path = default_suite_path() if suite_path is None else Path(suite_path)
-    suite, cells, text = _load(path)
-    if scenarios is not None:
-        cells = _only(suite, cells, scenarios)
+    suite, cells, text = _load_cells(path, scenarios)
     mode = "quick" if quick else "full"
     n = suite.modes[mode].starts
     entries = {s.name: s for s in suite.scenarios}
@@ -363,22 +370,20 @@ def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
         it = bar
     per_run: dict[str, list] = {}
     summary: dict[str, list] = {f: [] for f in SUMMARY_FIELDS}
-    from .. import _jit
+    from .._jit import components_from_outside
 
-    if int(workers) < 1:
-        from ..errors import ConfigError
-
-        raise ConfigError(f"compare: workers: {workers!r} (allowed: an integer >= 1)")
-    pooled = int(workers) > 1 and len(cells) > 1 and not (_jit._EXTERNAL or _jit._IDENTITIES)
+    pooled = int(workers) > 1 and len(cells) > 1 and not components_from_outside()
     flown = (_cells_in_processes(path, scenarios, cells, n, int(workers)) if pooled
              else (_run_cell(c, suite, entries[c.scenario], n) for c in cells))
-    for cell, runs in zip(it, flown):
+    for cell in it:
         if bar is not None:
             bar.set_postfix_str(f"{cell.scenario} {cell.law}/{cell.observer}")
+        runs = next(flown)  # this cell's runs (flown now, or awaited from the pool)
         for k, v in runs.items():
             per_run.setdefault(k, []).append(v)
         for k, v in _summary(runs).items():
             summary[k].append(v)
+    flown.close()  # the pool's processes end here, not when the generator is collected
     if bar is not None:
         bar.close()
 
