@@ -128,6 +128,98 @@ def test_a_job_of_one_group_compiles_the_serial_kernel_for_its_kinds(fakes, capl
     assert _kernels.choose(0, 1, 1, 1.0, _runs(1)) is fixed and not serial.compiled
 
 
+def _estimates(monkeypatch, generic=55.0, fixed=15.0):
+    est = {"generic": generic, "fixed_kinds": fixed + 2.0, "fixed_kinds_serial": fixed}
+    monkeypatch.setattr(_kernels, "estimate_cpu_s", lambda name: est[name])
+
+
+def test_a_job_expecting_many_kinds_compiles_the_generic_kernel_once_instead_of_one_each(fakes, monkeypatch,
+                                                                                        caplog):
+    """loiter compare's small cells meet some sixty combinations of kinds: from nothing, one compile
+    of the generic kernel (about 55 s) in place of one of about 15 s per combination."""
+    generic, fixed, ready, started, serial = fakes
+    _estimates(monkeypatch)
+    many = [(0, 1, lk, None, 0) for lk in range(5)]  # 5 × 15 s > 55 s
+    with caplog.at_level(logging.INFO, logger="loiter"), _kernels.expecting(many):
+        assert _kernels.choose(0, 1, 1, 1.0, _runs(2)) is generic
+    assert generic.compiled and not serial.compiled and not fixed.compiled
+    assert started == [(0, 1, 1)]  # this combination's own kernel, for a later run, in the background
+    line = next(r.getMessage() for r in caplog.records if "compiling" in r.getMessage())
+    assert "generic kernel" in line and "all 5 combinations" in line
+    # outside the block the policy is the ordinary one: the serial kernel for one group
+    generic.compiled.clear()
+    started.clear()
+    assert _kernels.choose(0, 1, 1, 1.0, _runs(2)) is serial and not generic.compiled
+    # a job of more than one group fills the fixed-kinds kernel's lanes: its kernel, as outside the block
+    with _kernels.expecting(many):
+        assert _kernels.choose(0, 1, 1, 1.0, _runs(engine.LANES + 1)) is fixed
+    assert not generic.compiled and started == ["generic"]
+
+
+@pytest.mark.parametrize("count, generic_s, pays", [(3, 55.0, False), (4, 55.0, True), (1, 5.0, False),
+                                                     (60, 55.0, True)])
+def test_the_generic_kernel_is_compiled_for_a_job_only_where_it_costs_less(fakes, monkeypatch, count, generic_s,
+                                                                           pays):
+    generic, fixed, ready, started, serial = fakes
+    _estimates(monkeypatch, generic=generic_s)
+    with _kernels.expecting([(0, 1, lk, None, 0) for lk in range(count)]):
+        assert _kernels.generic_pays(None) is pays
+        kernel = _kernels.choose(0, 1, 1, 1.0, _runs(2))
+    assert (kernel is generic) is pays and (kernel is serial) is not pays
+
+
+def test_expected_kinds_count_per_state_width_and_a_large_job_still_compiles_its_own(fakes, monkeypatch):
+    """The generic kernel is compiled per state width: the moving-target observer's wider state has
+    a generic kernel of its own, which pays only for its own combinations. A large job compiles
+    its kinds' kernel as always."""
+    generic, fixed, ready, started, serial = fakes
+    _estimates(monkeypatch)
+    wide = engine.kernels.DEFAULT_WIDTH + 27  # the moving-target observer's state (42)
+    many = [(0, 1, lk, None, 0) for lk in range(5)] + [(0, 9, 1, wide, 0)]
+    with _kernels.expecting(many):
+        assert _kernels.generic_pays(None) and not _kernels.generic_pays(wide)
+        assert _kernels.choose(0, 9, 1, 1.0, _runs(2), width=wide) is serial
+        assert _kernels.choose(0, 1, 1, _kernels.COMPILE_NOW_WORK, _runs(40)) is fixed
+    assert not generic.compiled
+
+
+def test_a_ready_kernel_for_the_kinds_is_taken_first_when_many_kinds_are_expected(fakes, monkeypatch):
+    generic, fixed, ready, started, serial = fakes
+    _estimates(monkeypatch)
+    ready.add(id(serial))
+    with _kernels.expecting([(0, 1, lk, None, 0) for lk in range(10)]):
+        assert _kernels.choose(0, 1, 1, 1.0, _runs(2)) is serial
+    assert not generic.compiled and not started
+
+
+def test_the_comparison_tells_the_engine_every_combination_of_kinds_it_flies():
+    from loiter.analysis import compare
+
+    suite, cells, _ = compare._load_cells(compare.default_suite_path(), None)
+    kinds = compare._kinds(cells)
+    from loiter.simulate import Prepared
+
+    assert kinds == {Prepared(c.sc).kinds for c in cells}
+    # the laws x observers x target and wind kinds of the suite, at two state widths
+    widths = {k[3] for k in kinds}
+    assert len(widths) == 2 and len(kinds) > 20
+    seen = []
+    orig = compare._run_cell
+
+    def spy(cell, *a):
+        seen.append(_kernels._expected_count(Prepared(cell.sc).width))
+        raise KeyboardInterrupt  # one cell is enough
+
+    try:
+        compare._run_cell = spy
+        with pytest.raises(KeyboardInterrupt):
+            compare.run_compare(quick=True, scenarios=["far"])
+    finally:
+        compare._run_cell = orig
+    assert seen and seen[0] > 4
+    assert not _kernels._EXPECTED  # the block ended with the run
+
+
 def test_an_explicit_choice_is_kept(fakes, caplog):
     generic, fixed, ready, started, _serial = fakes
     ready.update({id(generic), id(fixed)})

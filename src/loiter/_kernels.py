@@ -16,7 +16,13 @@ numba's parallel loop, for a batch of one group of lanes). All are cached on dis
    :data:`COMPILE_NOW_WORK` trajectory-steps, which the generic kernel integrates in about the time
    the kinds' kernel takes to compile): the generic kernel runs now, and a background process
    compiles the kinds' kernel into the disk cache for the next run (:func:`compile_in_background`,
-   at low priority, one at a time; ``LOITER_BACKGROUND_COMPILE=0`` turns it off);
+   at low priority, one at a time; ``LOITER_BACKGROUND_COMPILE=0`` turns it off). The same for a
+   small job of one group inside :func:`expecting` a command's many combinations of kinds (the
+   quick ``loiter compare``'s cells of two runs), when compiling the generic kernel of their state
+   width costs less than compiling the kernels of those combinations: the generic kernel is then
+   compiled now, once, in place of them (a group of a few runs leaves the fixed-kinds kernel's
+   lanes mostly empty, so the generic kernel, which does not vectorise across runs, loses little
+   on it);
 4. otherwise (a fresh install, an edited component, a large job): the kernel for these kinds is
    compiled now, one line saying so — the cheapest compile there is, since it holds only these
    components (about 15 s of one core from nothing on a 2-core AMD EPYC for the default
@@ -113,14 +119,15 @@ def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: boo
             if is_ready(k, args):
                 return k
         generic_ready = is_ready(generic, args)
-        if generic_ready and work < COMPILE_NOW_WORK:
+        small = work < COMPILE_NOW_WORK
+        if small and (generic_ready or (one_group and generic_pays(width))):
             compile_in_background(tk, ek, lk, args, width, wk)
-            return generic
-        if one_group:
+            kernel, name = generic, "generic"
+        elif one_group:
             kernel, name = serial, "fixed_kinds_serial"
         else:
             kernel, name = fixed, "fixed_kinds"
-            if not generic_ready and work < COMPILE_NOW_WORK:
+            if not generic_ready and small:
                 # a command that meets many combinations of kinds (loiter compare) compiles each one's
                 # kernel until the generic kernel, which serves them all, is on disk
                 compile_generic_in_background(args, width)
@@ -132,11 +139,63 @@ def choose(tk: int, ek: int, lk: int, work: float, args: tuple, fixed_kinds: boo
         sig = signature(kernel, args)
         # a kernel for these kinds from nothing (its twin not on disk either): its lane loop on both cores
         halves = kernel is not generic and not any(is_ready(k, args) for k in (fixed, serial) if k is not kernel)
-        with announce(name, f"the batch engine's {_LABEL[name]}"):
+        what = f"the batch engine's {_LABEL[name]}"
+        if kernel is generic and fixed_kinds is None:
+            what += f" (it serves all {_expected_count(width)} combinations of component kinds of this job)"
+        with announce(name, what):
             if halves:
                 compile_halves(engine.kernels.fixed_key(tk, ek, lk, width, wk), sig)
             kernel.compile(sig)
     return kernel
+
+
+# --- a job that meets many combinations of kinds ------------------------------------------------------
+
+#: the combinations of kinds ``(tk, ek, lk, width, wk)`` the running command will fly, by the state
+#: width of their generic kernel (:func:`expecting`)
+_EXPECTED: dict = {}
+
+
+def _generic_width(width: int | None) -> int:
+    from .engine.kernels import DEFAULT_WIDTH
+
+    return DEFAULT_WIDTH if width is None else int(width)
+
+
+def _expected_count(width: int | None) -> int:
+    return len(_EXPECTED.get(_generic_width(width), ()))
+
+
+def generic_pays(width: int | None) -> bool:
+    """Whether the combinations of kinds this command expects (:func:`expecting`) with the state
+    ``width`` cost more to compile one by one than the generic kernel of that width, which serves
+    them all (the estimates of :func:`estimate_cpu_s`: this machine's last compiles)."""
+    count = _expected_count(width)
+    return count > 1 and count * estimate_cpu_s("fixed_kinds_serial") > estimate_cpu_s("generic")
+
+
+def expect(kinds) -> None:
+    """Declare, for the rest of this process, the combinations of kinds ``(tk, ek, lk, width, wk)``
+    it will fly (a pool process of ``loiter compare``; :func:`expecting` for a block)."""
+    _EXPECTED.clear()
+    for k in kinds:
+        _EXPECTED.setdefault(_generic_width(k[3]), set()).add(tuple(k))
+
+
+@contextmanager
+def expecting(kinds):
+    """Within the block, small batches of kinds this machine has no kernel for run the generic kernel
+    where it pays (policy 3 of the module): a command that flies many combinations of kinds from
+    small batches (``loiter compare``'s cells) compiles one kernel for all of them instead of one
+    per combination. ``kinds``: the combinations ``(tk, ek, lk, width, wk)`` (e.g.
+    :attr:`loiter.simulate.Prepared.kinds`)."""
+    saved = {w: set(v) for w, v in _EXPECTED.items()}
+    expect(kinds)
+    try:
+        yield
+    finally:
+        _EXPECTED.clear()
+        _EXPECTED.update(saved)
 
 
 # --- a first compile on two cores --------------------------------------------------------------------

@@ -388,6 +388,11 @@ class Prepared:
         self.y0 = initial_states(sc, law)
         self.seed = run.seed
 
+    @property
+    def kinds(self) -> tuple:
+        """The kinds the engine compiles a kernel for: ``(tk, ek, lk, width, wk)``."""
+        return self.tk, self.ek, self.lk, self.width, self.wk
+
     def halved(self) -> "Prepared":
         """A copy with half the step and the same recording times, clock ticks and horizon (twice
         the steps, the stride and the tick in steps): for re-running ``step_unstable`` runs."""

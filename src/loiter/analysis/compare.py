@@ -57,9 +57,11 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .. import _kernels
 from ..engine import layout
 from .._version import version
 from ..batch import Batch
+from ..simulate import Prepared
 from .compare_suite import (
     CompareSuite,
     ScenarioEntry,
@@ -281,6 +283,20 @@ def _load_cells(path: Path, scenarios) -> tuple:
     return suite, (cells if scenarios is None else _only(suite, cells, scenarios)), text
 
 
+def _kinds(cells) -> set:
+    """The combinations of component kinds the cells fly (what the engine compiles a kernel for)."""
+    return {Prepared(c.sc).kinds for c in cells}
+
+
+def _flown_here(cells, suite, entries, n):
+    """The cells' runs, flown in this process, with the engine told which kinds are coming (the
+    kernel policy then compiles the generic kernel once where that costs less than a kernel per
+    combination: :func:`loiter._kernels.expecting`)."""
+    with _kernels.expecting(_kinds(cells)):
+        for c in cells:
+            yield _run_cell(c, suite, entries[c.scenario], n)
+
+
 # --- a pool of processes over the cells (run_compare(workers=...)) ---------------------------------
 #: processes of ``loiter compare`` (and of ``loiter reproduce``'s comparison): this machine's two cores
 DEFAULT_WORKERS = 2
@@ -294,6 +310,7 @@ def _worker_init(path: str, scenarios, n: int, threads: int) -> None:
 
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     suite, cells, _ = _load_cells(Path(path), scenarios)
+    _kernels.expect(_kinds(cells))
     _WORKER.update(suite=suite, cells=cells, entries={s.name: s for s in suite.scenarios}, n=n)
 
 
@@ -374,7 +391,7 @@ def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
 
     pooled = int(workers) > 1 and len(cells) > 1 and not components_from_outside()
     flown = (_cells_in_processes(path, scenarios, cells, n, int(workers)) if pooled
-             else (_run_cell(c, suite, entries[c.scenario], n) for c in cells))
+             else _flown_here(cells, suite, entries, n))
     for cell in it:
         if bar is not None:
             bar.set_postfix_str(f"{cell.scenario} {cell.law}/{cell.observer}")
