@@ -350,6 +350,24 @@ def test_cells_in_processes_give_the_same_dataset(tmp_path):
     assert next(p for p in command.params if p.name == "workers").default == compare.DEFAULT_WORKERS
 
 
+def test_a_pool_process_logs_as_the_command_line_does_and_draws_no_bar():
+    """A pool process gets the parent's log level: a first compile there says so in one line, as in
+    the parent (its INFO line would otherwise be dropped by logging's last-resort handler), warnings
+    carry their level, and the compile's progress bar is left to the parent's own bar."""
+    import subprocess
+    import sys
+
+    code = ("import logging; from loiter.analysis import compare; from loiter import _kernels\n"
+            "compare._worker_logging(logging.INFO)\n"
+            "log = logging.getLogger('loiter'); log.debug('hidden'); log.info('compiling x'); log.warning('odd')\n"
+            "print(_kernels.BARS)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stderr.splitlines() == ["compiling x", "warning: odd"] and out.stdout.strip() == "False"
+    quiet = subprocess.run([sys.executable, "-c", code.replace("logging.INFO", "logging.WARNING")],
+                           capture_output=True, text=True, check=True)
+    assert quiet.stderr.splitlines() == ["warning: odd"]
+
+
 def test_command_flies_only_the_scenarios_named(tmp_path):
     suite = tmp_path / "tiny.toml"
     suite.write_text(_TINY + '[[scenarios]]\nname = "near"\ndescription = "Tiny too."\nstarts = "far"\n')

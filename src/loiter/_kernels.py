@@ -357,6 +357,11 @@ def install_compile_notice() -> None:
         event.register("numba:compile", _CompileNotice())
 
 
+#: whether :func:`announce` may draw a progress bar on a terminal (not in a pool process, whose
+#: parent draws its own)
+BARS = True
+
+
 @contextmanager
 def announce(name: str, what: str):
     """One line before a compile (what, and about how long, once per process and kernel), a
@@ -367,7 +372,7 @@ def announce(name: str, what: str):
              "afterwards)", what, est)
     stop = threading.Event()
     bar_thread = None
-    if sys.stderr.isatty() and log.getEffectiveLevel() <= logging.INFO:
+    if BARS and sys.stderr.isatty() and log.getEffectiveLevel() <= logging.INFO:
         bar_thread = threading.Thread(target=_bar, args=(stop, est), daemon=True)
         bar_thread.start()
     c0 = time.process_time()

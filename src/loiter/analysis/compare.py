@@ -49,7 +49,9 @@ public names of the other two.
 
 from __future__ import annotations
 
+import logging
 import math
+import sys
 import time
 import zlib
 from pathlib import Path
@@ -303,11 +305,34 @@ DEFAULT_WORKERS = 2
 _WORKER: dict = {}
 
 
-def _worker_init(path: str, scenarios, n: int, threads: int) -> None:
+class _WorkerFormat(logging.Formatter):
+    """A pool process's log lines as the command line shows its own: the message, and the level in
+    front of warnings and errors."""
+
+    def format(self, record):
+        msg = super().format(record)
+        return f"{record.levelname.lower()}: {msg}" if record.levelno >= logging.WARNING else msg
+
+
+def _worker_logging(level: int) -> None:
+    """The parent's ``loiter`` log level in a pool process, to standard error (a first compile in a
+    pool process says so, as in the parent); no progress bars there (the parent has one)."""
+    logger = logging.getLogger("loiter")
+    logger.setLevel(level)
+    if not logger.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(_WorkerFormat("%(message)s"))
+        logger.addHandler(handler)
+    logger.propagate = False
+    _kernels.BARS = False
+
+
+def _worker_init(path: str, scenarios, n: int, threads: int, level: int = logging.WARNING) -> None:
     """A pool process: the suite and its cells, read once (the same list, in the same order, as the
-    parent's), and its share of the cores for the engine's threads."""
+    parent's), its share of the cores for the engine's threads and the parent's log level."""
     import numba
 
+    _worker_logging(level)
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     suite, cells, _ = _load_cells(Path(path), scenarios)
     _kernels.expect(_kinds(cells))
@@ -331,7 +356,8 @@ def _cells_in_processes(path: Path, scenarios, cells: list, n: int, workers: int
     workers = min(workers, len(cells))
     threads = max(1, (os.cpu_count() or 1) // workers)
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_worker_init,
-                             initargs=(str(path), scenarios, n, threads)) as pool:
+                             initargs=(str(path), scenarios, n, threads,
+                                       logging.getLogger("loiter").getEffectiveLevel())) as pool:
         yield from pool.map(_worker_cell, range(len(cells)))
 
 
