@@ -357,8 +357,8 @@ def test_a_pool_process_logs_as_the_command_line_does_and_draws_no_bar():
     import subprocess
     import sys
 
-    code = ("import logging; from loiter.analysis import compare; from loiter import _kernels\n"
-            "compare._worker_logging(logging.INFO)\n"
+    code = ("import logging; from loiter.analysis import _pool; from loiter import _kernels\n"
+            "_pool.worker_logging(logging.INFO)\n"
             "log = logging.getLogger('loiter'); log.debug('hidden'); log.info('compiling x'); log.warning('odd')\n"
             "print(_kernels.BARS)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -137,7 +137,7 @@ def test_a_job_expecting_many_kinds_compiles_the_generic_kernel_once_instead_of_
                                                                                         caplog):
     """loiter compare's small cells meet some sixty combinations of kinds: from nothing, one compile
     of the generic kernel (about 55 s) in place of one of about 15 s per combination."""
-    generic, fixed, ready, started, serial = fakes
+    generic, fixed, _ready, started, serial = fakes
     _estimates(monkeypatch)
     many = [(0, 1, lk, None, 0) for lk in range(5)]  # 5 × 15 s > 55 s
     with caplog.at_level(logging.INFO, logger="loiter"), _kernels.expecting(many):
@@ -160,7 +160,7 @@ def test_a_job_expecting_many_kinds_compiles_the_generic_kernel_once_instead_of_
                                                      (60, 55.0, True)])
 def test_the_generic_kernel_is_compiled_for_a_job_only_where_it_costs_less(fakes, monkeypatch, count, generic_s,
                                                                            pays):
-    generic, fixed, ready, started, serial = fakes
+    generic, _fixed, _ready, _started, serial = fakes
     _estimates(monkeypatch, generic=generic_s)
     with _kernels.expecting([(0, 1, lk, None, 0) for lk in range(count)]):
         assert _kernels.generic_pays(None) is pays
@@ -172,7 +172,7 @@ def test_expected_kinds_count_per_state_width_and_a_large_job_still_compiles_its
     """The generic kernel is compiled per state width: the moving-target observer's wider state has
     a generic kernel of its own, which pays only for its own combinations. A large job compiles
     its kinds' kernel as always."""
-    generic, fixed, ready, started, serial = fakes
+    generic, fixed, _ready, _started, serial = fakes
     _estimates(monkeypatch)
     wide = engine.kernels.DEFAULT_WIDTH + 27  # the moving-target observer's state (42)
     many = [(0, 1, lk, None, 0) for lk in range(5)] + [(0, 9, 1, wide, 0)]
@@ -184,7 +184,7 @@ def test_expected_kinds_count_per_state_width_and_a_large_job_still_compiles_its
 
 
 def test_a_ready_kernel_for_the_kinds_is_taken_first_when_many_kinds_are_expected(fakes, monkeypatch):
-    generic, fixed, ready, started, serial = fakes
+    generic, _fixed, ready, started, serial = fakes
     _estimates(monkeypatch)
     ready.add(id(serial))
     with _kernels.expecting([(0, 1, lk, None, 0) for lk in range(10)]):
@@ -195,7 +195,7 @@ def test_a_ready_kernel_for_the_kinds_is_taken_first_when_many_kinds_are_expecte
 def test_the_comparison_tells_the_engine_every_combination_of_kinds_it_flies():
     from loiter.analysis import compare
 
-    suite, cells, _ = compare._load_cells(compare.default_suite_path(), None)
+    _suite, cells, _ = compare._load_cells(compare.default_suite_path(), None)
     kinds = compare._kinds(cells)
     from loiter.simulate import Prepared
 

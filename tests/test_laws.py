@@ -258,6 +258,19 @@ def test_law_table_quick(quick_table):
     assert text.count("\n| ") == 1 + 5 * 7 and "Goal (state feedback" in text and ": met;" in text
 
 
+def test_law_table_in_processes_is_bitwise_the_table_in_one(monkeypatch):
+    """``workers = 2``: the cells shared out among two spawned processes, each flown whole in one
+    (the sizes travel with each cell, so a smaller table here is the same smaller table there)."""
+    monkeypatch.setattr(lawtab, "QUICK", {"n_starts": 2, "horizon": 12.0})
+    one = lawtab.law_table(quick=True, workers=1)
+    two = lawtab.law_table(quick=True, workers=2)
+    assert dict(one.sizes) == {"law": 5, "observer": 4, "noise": 2, "start": 2}
+    for name in list(one.data_vars) + list(one.coords):
+        np.testing.assert_array_equal(one[name].values, two[name].values, err_msg=name)
+    with pytest.raises(ConfigError, match=r"laws: workers: 0 \(allowed: an integer >= 1\)"):
+        lawtab.law_table(quick=True, workers=0)
+
+
 def test_laws_command_writes_the_table(quick_table, tmp_path, monkeypatch):
     from loiter.cli import main
 
@@ -265,7 +278,7 @@ def test_laws_command_writes_the_table(quick_table, tmp_path, monkeypatch):
     monkeypatch.setattr(lawtab, "law_table", lambda **kw: calls.append(kw) or quick_table.copy())
     res = CliRunner().invoke(main, ["laws", "--quick", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
-    assert calls == [{"quick": True, "seed": 0}]
+    assert calls == [{"quick": True, "seed": 0, "workers": 2}]  # the command's default processes
     for name in ("laws.md", "laws.csv", "laws.nc"):
         assert (tmp_path / name).exists()
     assert "| state feedback | (truth) | fast |" in res.output

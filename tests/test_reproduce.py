@@ -58,8 +58,8 @@ def _fake_laws():
     mod = types.ModuleType("loiter.analysis.laws")
     calls = []
 
-    def law_table(*, quick=False, seed=0):
-        calls.append({"quick": quick, "seed": seed})
+    def law_table(*, quick=False, seed=0, workers=1):
+        calls.append({"quick": quick, "seed": seed, "workers": workers})
         return xr.Dataset({"fail": (("law",), np.array([0.125, 0.0]))}, coords={"law": ["smooth", "time_optimal"]},
                           attrs={"command": "loiter laws --quick", "loiter_version": "0", "runtime_s": 1.5})
 
@@ -136,7 +136,7 @@ def test_missing_module_is_skipped_not_faked(run):
 def test_law_module_used_as_is(run):
     out, m, _, fake = run
     laws = next(s for s in m["steps"] if s["name"] == "laws")
-    assert fake.calls == [{"quick": True, "seed": 0}]
+    assert fake.calls == [{"quick": True, "seed": 0, "workers": 2}]  # loiter laws' default processes
     assert laws["markdown"] == LAWS_MD  # the document's Markdown
     assert laws["tables"]["laws_0"]["caption"] == "fixed target"
     assert laws["tables"]["laws_0"]["rows"][0] == ["smooth", "luenberger", "0", "0.125"]

@@ -49,9 +49,7 @@ public names of the other two.
 
 from __future__ import annotations
 
-import logging
 import math
-import sys
 import time
 import zlib
 from pathlib import Path
@@ -60,6 +58,7 @@ import numpy as np
 import xarray as xr
 
 from .. import _kernels
+from . import _pool
 from ..engine import layout
 from .._version import version
 from ..batch import Batch
@@ -301,39 +300,13 @@ def _flown_here(cells, suite, entries, n):
 
 # --- a pool of processes over the cells (run_compare(workers=...)) ---------------------------------
 #: processes of ``loiter compare`` (and of ``loiter reproduce``'s comparison): this machine's two cores
-DEFAULT_WORKERS = 2
+DEFAULT_WORKERS = _pool.DEFAULT_WORKERS
 _WORKER: dict = {}
 
 
-class _WorkerFormat(logging.Formatter):
-    """A pool process's log lines as the command line shows its own: the message, and the level in
-    front of warnings and errors."""
-
-    def format(self, record):
-        msg = super().format(record)
-        return f"{record.levelname.lower()}: {msg}" if record.levelno >= logging.WARNING else msg
-
-
-def _worker_logging(level: int) -> None:
-    """The parent's ``loiter`` log level in a pool process, to standard error (a first compile in a
-    pool process says so, as in the parent); no progress bars there (the parent has one)."""
-    logger = logging.getLogger("loiter")
-    logger.setLevel(level)
-    if not logger.handlers:
-        handler = logging.StreamHandler(sys.stderr)
-        handler.setFormatter(_WorkerFormat("%(message)s"))
-        logger.addHandler(handler)
-    logger.propagate = False
-    _kernels.BARS = False
-
-
-def _worker_init(path: str, scenarios, n: int, threads: int, level: int = logging.WARNING) -> None:
+def _worker_init(path: str, scenarios, n: int) -> None:
     """A pool process: the suite and its cells, read once (the same list, in the same order, as the
-    parent's), its share of the cores for the engine's threads and the parent's log level."""
-    import numba
-
-    _worker_logging(level)
-    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    parent's), and the kinds they fly told to the engine."""
     suite, cells, _ = _load_cells(Path(path), scenarios)
     _kernels.expect(_kinds(cells))
     _WORKER.update(suite=suite, cells=cells, entries={s.name: s for s in suite.scenarios}, n=n)
@@ -346,19 +319,11 @@ def _worker_cell(i: int) -> dict[str, np.ndarray]:
 
 
 def _cells_in_processes(path: Path, scenarios, cells: list, n: int, workers: int):
-    """The cells' runs (as :func:`_run_cell`), in order, from ``workers`` processes (spawned: the
-    engine's threads do not survive a fork). Each cell is flown whole in one process, so its numbers
-    are those of a flight in this one."""
-    import os
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
-    workers = min(workers, len(cells))
-    threads = max(1, (os.cpu_count() or 1) // workers)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_worker_init,
-                             initargs=(str(path), scenarios, n, threads,
-                                       logging.getLogger("loiter").getEffectiveLevel())) as pool:
-        yield from pool.map(_worker_cell, range(len(cells)))
+    """The cells' runs (as :func:`_run_cell`), in order, from ``workers`` processes
+    (:func:`loiter.analysis._pool.in_processes`: each cell flown whole in one process, so its
+    numbers are those of a flight in this one)."""
+    return _pool.in_processes(_worker_cell, range(len(cells)), workers, init=_worker_init,
+                              initargs=(str(path), scenarios, n))
 
 
 def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
@@ -413,9 +378,7 @@ def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
         it = bar
     per_run: dict[str, list] = {}
     summary: dict[str, list] = {f: [] for f in SUMMARY_FIELDS}
-    from .._jit import components_from_outside
-
-    pooled = int(workers) > 1 and len(cells) > 1 and not components_from_outside()
+    pooled = _pool.pooled(workers, len(cells))
     flown = (_cells_in_processes(path, scenarios, cells, n, int(workers)) if pooled
              else _flown_here(cells, suite, entries, n))
     for cell in it:

@@ -38,11 +38,13 @@ import numpy as np
 import xarray as xr
 
 from ..engine import layout
+from ..errors import ConfigError
 from .._version import version
 from ..batch import Batch
 from ..document import Block, Document, Table
 from ..scenario import Scenario
 from ..synthesis import min_time
+from . import _pool
 from .quantile import failure_quantile
 
 #: (label, guidance section) in table order
@@ -104,7 +106,15 @@ def _fly(sc: Scenario, x: np.ndarray, y: np.ndarray, tol: float | None = None):
     return settle, status, switches
 
 
-def law_table(*, quick: bool = False, seed: int = 0) -> xr.Dataset:
+def _cell(item) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One cell ``(i, j, k)`` of the table (law, observer, noise) of the ``mode``'s sizes:
+    ``(settle, status, switches)`` per start (a module-level function: a pool process flies it)."""
+    (i, j, k), mode, seed = item
+    x, y = starts(mode["n_starts"], seed)
+    return _fly(_scenario(LAWS[i][1], OBSERVERS[j][1], NOISE[k][1], mode["horizon"], seed), x, y)
+
+
+def law_table(*, quick: bool = False, seed: int = 0, workers: int = 1) -> xr.Dataset:
     """Fly every law × observer × noise cell from the fixed starts; return the labelled table.
 
     Parameters
@@ -114,6 +124,10 @@ def law_table(*, quick: bool = False, seed: int = 0) -> xr.Dataset:
         instead of 64 starts and 600 R/v.
     seed : int
         Seed of the starts and of the noise draws.
+    workers : int
+        Processes to fly the cells in (default 1: this process; ``loiter laws`` uses
+        :data:`loiter.analysis._pool.DEFAULT_WORKERS`). Each cell is flown whole in one process,
+        so the table is the same, bit for bit, whatever the number.
 
     Returns
     -------
@@ -124,18 +138,20 @@ def law_table(*, quick: bool = False, seed: int = 0) -> xr.Dataset:
         ``attrs``.
     """
     t_start = time.perf_counter()
-    mode = QUICK if quick else FULL
+    if int(workers) < 1:
+        raise ConfigError(f"laws: workers: {workers!r} (allowed: an integer >= 1)")
+    mode = dict(QUICK if quick else FULL)
     x, y = starts(mode["n_starts"], seed)
     tmin = min_time(x, y)
     shape = (len(LAWS), len(OBSERVERS), len(NOISE), x.size)
     settle = np.full(shape, np.nan)
     status = np.zeros(shape, np.int8)
     switches = np.full(shape, np.nan)
-    for i, (_, law) in enumerate(LAWS):
-        for j, (_, obs) in enumerate(OBSERVERS):
-            for k, (_, sensor) in enumerate(NOISE):
-                sc = _scenario(law, obs, sensor, mode["horizon"], seed)
-                settle[i, j, k], status[i, j, k], switches[i, j, k] = _fly(sc, x, y)
+    items = [(idx, mode, seed) for idx in np.ndindex(*shape[:3])]
+    flown = (_pool.in_processes(_cell, items, workers) if _pool.pooled(workers, len(items))
+             else map(_cell, items))
+    for (idx, _, _), (t, st, sw) in zip(items, flown):
+        settle[idx], status[idx], switches[idx] = t, st, sw
     ratio = settle / tmin
     summary = {name: np.full(shape[:3], np.nan) for name in SUMMARY}
     for idx in np.ndindex(*shape[:3]):

@@ -11,9 +11,12 @@ from ._common import OutDir, out_options, verbosity_options, wrote
 @click.option("--quick", is_flag=True, help="16 starts and a 200 R/v horizon instead of 64 starts and 600 R/v.")
 @click.option("--seed", type=click.IntRange(0, None), default=0, show_default=True,
               help="Seed of the starts and of the noise draws.")
+@click.option("--workers", type=click.IntRange(1, 256), default=2, show_default=True,
+              help="Processes to fly the table's cells in (each cell whole in one: the same table whatever the "
+                   "number).")
 @out_options("loiter-out/laws", "Folder for laws.md, laws.csv and laws.nc.")
 @verbosity_options
-def command(quick, seed, out, force):
+def command(quick, seed, workers, out, force):
     """Compare the guidance laws on a fixed set of starts 2.5-10 R from the target.
 
     Time to stay within 1 % of R of the loiter circle (median, 90th percentile), its ratio to the
@@ -25,7 +28,7 @@ def command(quick, seed, out, force):
     from ..products.tables import laws
 
     with guard:
-        ds, doc, paths = laws(out, quick=quick, seed=seed)
+        ds, doc, paths = laws(out, quick=quick, seed=seed, workers=workers)
     click.echo(doc.to_markdown() + "\n")
     wrote(*paths)
     click.echo(f"law table in {ds.attrs['runtime_s']:.1f} s")

@@ -52,14 +52,15 @@ def _optional_module(name: str):
         raise
 
 
-def laws(out_dir: str | Path, *, quick: bool = False, seed: int = 0):
-    """The law table: write ``laws.md`` (with a header naming the command), ``laws.csv`` and
-    ``laws.nc`` into ``out_dir``. Returns ``(dataset, document, paths written)``."""
+def laws(out_dir: str | Path, *, quick: bool = False, seed: int = 0, workers: int = 1):
+    """The law table (its cells flown in ``workers`` processes): write ``laws.md`` (with a header
+    naming the command), ``laws.csv`` and ``laws.nc`` into ``out_dir``. Returns ``(dataset,
+    document, paths written)``."""
     from ..results import write_netcdf
 
     mod = importlib.import_module("loiter.analysis.laws")
 
-    ds = mod.law_table(quick=quick, seed=seed)
+    ds = mod.law_table(quick=quick, seed=seed, workers=workers)
     if seed:
         ds.attrs["command"] += f" --seed {seed}"
     doc = mod.law_document(ds)
@@ -103,7 +104,10 @@ def _step_laws(ctx: Context, rec: dict) -> DocumentResult:
     rec["params"] = kw
     rec["seeds"] = {"seed": kw.get("seed")}
     _optional_module("loiter.analysis.laws")
-    ds, doc, paths = laws(ctx.out / "laws", quick=bool(kw.get("quick")), seed=int(kw.get("seed") or 0))
+    # the recorded command's process count, loiter laws' default (the table does not depend on it)
+    workers = importlib.import_module("loiter.analysis._pool").DEFAULT_WORKERS
+    ds, doc, paths = laws(ctx.out / "laws", quick=bool(kw.get("quick")), seed=int(kw.get("seed") or 0),
+                          workers=workers)
     rec["outputs"] = [ctx.rel(p) for p in paths]
     return _record(rec, ds, doc, "laws")
 
