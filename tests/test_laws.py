@@ -271,6 +271,15 @@ def test_law_table_in_processes_is_bitwise_the_table_in_one(monkeypatch):
         lawtab.law_table(quick=True, workers=0)
 
 
+def test_cells_go_to_the_pool_round_robin_over_their_kinds():
+    """The first cell of every combination of kinds before the second of any: on a first run two
+    processes do not compile the same kernel at once (the table's 40 cells have 6 combinations)."""
+    from loiter.analysis import _pool
+
+    assert _pool.spread(list("abcdefg"), [1, 1, 2, 2, 2, 3, 1]) == list("acfbdge")
+    assert _pool.spread([], []) == []
+
+
 def test_laws_command_writes_the_table(quick_table, tmp_path, monkeypatch):
     from loiter.cli import main
 

@@ -59,6 +59,22 @@ def pooled(workers: int, n_cells: int) -> bool:
     return int(workers) > 1 and n_cells > 1 and not components_from_outside()
 
 
+def spread(items: list, keys: list) -> list:
+    """``items`` reordered round-robin over the groups of equal ``keys`` (first the first item of each
+    group, then the second of each, ...), the order within a group kept. With the component kinds as
+    keys, two processes taking cells in this order do not both compile the same kinds' kernel at once
+    on a first run: the next cell of those kinds comes after the first of every other kind, by when
+    the kernel is in the disk cache for both."""
+    groups: dict = {}
+    for item, key in zip(items, keys):
+        groups.setdefault(key, []).append(item)
+    queues = list(groups.values())
+    out = []
+    for rank in range(max((len(q) for q in queues), default=0)):
+        out.extend(q[rank] for q in queues if rank < len(q))
+    return out
+
+
 def in_processes(fn, items, workers: int, init=None, initargs=()):
     """``fn(item)`` for each of ``items``, in order, from ``workers`` spawned processes (each first
     runs ``init(*initargs)``; ``fn`` and ``init`` module-level functions). A generator: the pool's

@@ -43,6 +43,7 @@ from .._version import version
 from ..batch import Batch
 from ..document import Block, Document, Table
 from ..scenario import Scenario
+from ..simulate import Prepared
 from ..synthesis import min_time
 from . import _pool
 from .quantile import failure_quantile
@@ -148,8 +149,14 @@ def law_table(*, quick: bool = False, seed: int = 0, workers: int = 1) -> xr.Dat
     status = np.zeros(shape, np.int8)
     switches = np.full(shape, np.nan)
     items = [(idx, mode, seed) for idx in np.ndindex(*shape[:3])]
-    flown = (_pool.in_processes(_cell, items, workers) if _pool.pooled(workers, len(items))
-             else map(_cell, items))
+    if _pool.pooled(workers, len(items)):
+        # round-robin over the component kinds: the two processes' first compiles are of different kinds
+        kinds = [Prepared(_scenario(LAWS[i][1], OBSERVERS[j][1], NOISE[k][1], mode["horizon"], seed)).kinds
+                 for (i, j, k), _, _ in items]
+        items = _pool.spread(items, kinds)
+        flown = _pool.in_processes(_cell, items, workers)
+    else:
+        flown = map(_cell, items)
     for (idx, _, _), (t, st, sw) in zip(items, flown):
         settle[idx], status[idx], switches[idx] = t, st, sw
     ratio = settle / tmin
