@@ -314,7 +314,14 @@ def test_ctrl_c_stops_the_cli_cleanly_after_sending_the_fallback_once(tmp_path):
         assert any("guidance: range received" in s for s in seen), "".join(seen)
         time.sleep(1.0)
         link.send_signal(signal.SIGINT)
-        _, err = link.communicate(timeout=30)
+        # a link that is still compiling a compiled function for its first commands (an empty kernel
+        # cache, a busy machine: a fresh clone's test run) takes the interrupt when that returns
+        try:
+            _, err = link.communicate(timeout=START_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            link.kill()
+            _, rest = link.communicate()
+            pytest.fail(f"no exit {START_TIMEOUT:g} s after SIGINT; the link's log:\n{''.join(seen)}{rest}")
     finally:
         for p in (link, proc):
             if p is not None and p.poll() is None:
