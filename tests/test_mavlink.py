@@ -298,9 +298,18 @@ def test_ctrl_c_stops_the_cli_cleanly_after_sending_the_fallback_once(tmp_path):
     sc = _calm(**{"run.horizon": 60.0})
     port = _free_port()
     (tmp_path / "scenario.toml").write_text(sc.to_toml())
+    # as from a terminal: SIGINT delivered, at its default. A test worker can hand its children SIGINT
+    # ignored or blocked (inherited across exec), and then Python never raises KeyboardInterrupt: in
+    # fresh-clone CI runs the link flew on for its whole horizon after the signal
+    inherited = (signal.getsignal(signal.SIGINT), signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, []))
+
+    def as_from_a_terminal():
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     link = subprocess.Popen([sys.executable, "-m", "loiter", "mavlink", str(tmp_path / "scenario.toml"), "--connect",
                              f"udpin:127.0.0.1:{port}", "--heartbeat-timeout", str(START_TIMEOUT)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=as_from_a_terminal)
     proc = None
     try:
         proc = _vehicle(sc, tmp_path, port, "--speed", "1")
@@ -321,7 +330,8 @@ def test_ctrl_c_stops_the_cli_cleanly_after_sending_the_fallback_once(tmp_path):
         except subprocess.TimeoutExpired:
             link.kill()
             _, rest = link.communicate()
-            pytest.fail(f"no exit {START_TIMEOUT:g} s after SIGINT; the link's log:\n{''.join(seen)}{rest}")
+            pytest.fail(f"no exit {START_TIMEOUT:g} s after SIGINT (this process's SIGINT handler and blocked: "
+                        f"{inherited}); the link's log:\n{''.join(seen)}{rest}")
     finally:
         for p in (link, proc):
             if p is not None and p.poll() is None:
