@@ -51,6 +51,15 @@ def _init(threads: int, level: int, init, initargs) -> None:
         init(*initargs)
 
 
+def check_workers(what: str, workers) -> int:
+    """``workers`` as an integer, or :class:`loiter.ConfigError` naming ``what`` and the allowed range."""
+    if int(workers) < 1:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"{what}: workers: {workers!r} (allowed: an integer >= 1)")
+    return int(workers)
+
+
 def pooled(workers: int, n_cells: int) -> bool:
     """Whether ``n_cells`` cells go to a pool of ``workers`` processes: more than one of each, and no
     components registered from outside the package (a new process would not have them)."""

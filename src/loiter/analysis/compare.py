@@ -359,10 +359,7 @@ def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
         tolerances, the package version and the wall time are in the attributes.
     """
     t0 = time.perf_counter()
-    if int(workers) < 1:
-        from ..errors import ConfigError
-
-        raise ConfigError(f"compare: workers: {workers!r} (allowed: an integer >= 1)")
+    workers = _pool.check_workers("compare", workers)
     path = default_suite_path() if suite_path is None else Path(suite_path)
     suite, cells, text = _load_cells(path, scenarios)
     mode = "quick" if quick else "full"
@@ -379,7 +376,7 @@ def run_compare(suite_path: str | Path | None = None, *, quick: bool = False,
     per_run: dict[str, list] = {}
     summary: dict[str, list] = {f: [] for f in SUMMARY_FIELDS}
     pooled = _pool.pooled(workers, len(cells))
-    flown = (_cells_in_processes(path, scenarios, cells, n, int(workers)) if pooled
+    flown = (_cells_in_processes(path, scenarios, cells, n, workers) if pooled
              else _flown_here(cells, suite, entries, n))
     for cell in it:
         if bar is not None:

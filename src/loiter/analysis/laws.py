@@ -38,7 +38,6 @@ import numpy as np
 import xarray as xr
 
 from ..engine import layout
-from ..errors import ConfigError
 from .._version import version
 from ..batch import Batch
 from ..document import Block, Document, Table
@@ -107,12 +106,18 @@ def _fly(sc: Scenario, x: np.ndarray, y: np.ndarray, tol: float | None = None):
     return settle, status, switches
 
 
-def _cell(item) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One cell ``(i, j, k)`` of the table (law, observer, noise) of the ``mode``'s sizes:
-    ``(settle, status, switches)`` per start (a module-level function: a pool process flies it)."""
+def _cell_scenario(item) -> Scenario:
+    """The scenario of the cell ``((i, j, k), mode, seed)``: law ``i``, observer ``j``, noise ``k``."""
     (i, j, k), mode, seed = item
+    return _scenario(LAWS[i][1], OBSERVERS[j][1], NOISE[k][1], mode["horizon"], seed)
+
+
+def _cell(item) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One cell ``((i, j, k), mode, seed)`` of the table at the ``mode``'s sizes: ``(settle, status,
+    switches)`` per start (a module-level function: a pool process flies it)."""
+    _, mode, seed = item
     x, y = starts(mode["n_starts"], seed)
-    return _fly(_scenario(LAWS[i][1], OBSERVERS[j][1], NOISE[k][1], mode["horizon"], seed), x, y)
+    return _fly(_cell_scenario(item), x, y)
 
 
 def law_table(*, quick: bool = False, seed: int = 0, workers: int = 1) -> xr.Dataset:
@@ -139,8 +144,7 @@ def law_table(*, quick: bool = False, seed: int = 0, workers: int = 1) -> xr.Dat
         ``attrs``.
     """
     t_start = time.perf_counter()
-    if int(workers) < 1:
-        raise ConfigError(f"laws: workers: {workers!r} (allowed: an integer >= 1)")
+    workers = _pool.check_workers("laws", workers)
     mode = dict(QUICK if quick else FULL)
     x, y = starts(mode["n_starts"], seed)
     tmin = min_time(x, y)
@@ -151,9 +155,7 @@ def law_table(*, quick: bool = False, seed: int = 0, workers: int = 1) -> xr.Dat
     items = [(idx, mode, seed) for idx in np.ndindex(*shape[:3])]
     if _pool.pooled(workers, len(items)):
         # round-robin over the component kinds: the two processes' first compiles are of different kinds
-        kinds = [Prepared(_scenario(LAWS[i][1], OBSERVERS[j][1], NOISE[k][1], mode["horizon"], seed)).kinds
-                 for (i, j, k), _, _ in items]
-        items = _pool.spread(items, kinds)
+        items = _pool.spread(items, [Prepared(_cell_scenario(item)).kinds for item in items])
         flown = _pool.in_processes(_cell, items, workers)
     else:
         flown = map(_cell, items)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from ..analysis._pool import DEFAULT_WORKERS
 from ._common import OutDir, out_options, show_progress, verbosity_options, wrote
 
 
@@ -20,7 +21,7 @@ from ._common import OutDir, out_options, show_progress, verbosity_options, wrot
                    "suite's [base.vehicle] names.")
 @click.option("--scenario", "scenarios", multiple=True, metavar="NAME",
               help="Fly only this scenario of the suite (repeat for several; default: all). Dubins suites only.")
-@click.option("--workers", type=click.IntRange(1, 256), default=2, show_default=True,
+@click.option("--workers", type=click.IntRange(1, 256), default=DEFAULT_WORKERS, show_default=True,
               help="Processes: the cells of a Dubins suite are shared out among them (each cell flown whole in "
                    "one; the results do not depend on the number), the flights of --vehicle jsbsim likewise.")
 @click.option("--no-progress", is_flag=True, help="Do not show the progress bar (it is shown only on a terminal).")

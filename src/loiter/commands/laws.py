@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ..analysis._pool import DEFAULT_WORKERS
 from ._common import OutDir, out_options, verbosity_options, wrote
 
 
@@ -11,7 +12,7 @@ from ._common import OutDir, out_options, verbosity_options, wrote
 @click.option("--quick", is_flag=True, help="16 starts and a 200 R/v horizon instead of 64 starts and 600 R/v.")
 @click.option("--seed", type=click.IntRange(0, None), default=0, show_default=True,
               help="Seed of the starts and of the noise draws.")
-@click.option("--workers", type=click.IntRange(1, 256), default=2, show_default=True,
+@click.option("--workers", type=click.IntRange(1, 256), default=DEFAULT_WORKERS, show_default=True,
               help="Processes to fly the table's cells in (each cell whole in one: the same table whatever the "
                    "number).")
 @out_options("loiter-out/laws", "Folder for laws.md, laws.csv and laws.nc.")
