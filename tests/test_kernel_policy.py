@@ -192,7 +192,11 @@ def test_a_ready_kernel_for_the_kinds_is_taken_first_when_many_kinds_are_expecte
     assert not generic.compiled and not started
 
 
-def test_the_comparison_tells_the_engine_every_combination_of_kinds_it_flies():
+class _OneCell(Exception):
+    """Raised by a spy to stop a comparison after its first cell."""
+
+
+def test_the_comparison_tells_the_engine_every_combination_of_kinds_it_flies(monkeypatch):
     from loiter.analysis import compare
 
     _suite, cells, _ = compare._load_cells(compare.default_suite_path(), None)
@@ -204,18 +208,14 @@ def test_the_comparison_tells_the_engine_every_combination_of_kinds_it_flies():
     widths = {k[3] for k in kinds}
     assert len(widths) == 2 and len(kinds) > 20
     seen = []
-    orig = compare._run_cell
 
     def spy(cell, *a):
         seen.append(_kernels._expected_count(Prepared(cell.sc).width))
-        raise KeyboardInterrupt  # one cell is enough
+        raise _OneCell  # one cell is enough
 
-    try:
-        compare._run_cell = spy
-        with pytest.raises(KeyboardInterrupt):
-            compare.run_compare(quick=True, scenarios=["far"])
-    finally:
-        compare._run_cell = orig
+    monkeypatch.setattr(compare, "_run_cell", spy)
+    with pytest.raises(_OneCell):
+        compare.run_compare(quick=True, scenarios=["far"])
     assert seen and seen[0] > 4
     assert not _kernels._EXPECTED  # the block ended with the run
 
