@@ -30,7 +30,7 @@ class _StepChoice(click.Choice):
 
 @click.command(name="reproduce")
 @click.option("--quick", is_flag=True,
-              help="Small grids, few animation frames, the quick law and comparison tables (about 7 minutes the "
+              help="Small grids, few animation frames, the quick law and comparison tables (about 6 minutes the "
                    "first time on 2 cores, 4 after; docs/reproduce.md).")
 @click.option("--only", "only", type=_StepChoice(), multiple=True,
               help="Run only this step (repeat for several).")
