@@ -115,6 +115,10 @@ _DELETE = object()
     (("scenarios", 1, "name"), "far", r"scenario name 'far' is used twice"),
     (("base", "run", "tolerance"), 0.01, r"base\.run\.tolerance: set by the suite's top-level tolerance"),
     (("scenarios", 1, "name"), "in side", r"^scenarios\.1\.name: names are"),
+    # an observer that updates at the range samples: its own fields checked on a sampled range, and
+    # the first cell that gives it the exact continuous range named
+    (("observers", "moving_target", "form"), "continuous_discrete",
+     r"^scenarios\.0 \(far\) with laws\.\w+ and observers\.moving_target: observer\.form: .*sensor\.rate > 0"),
 ])
 def test_bad_suite_names_the_field(path, value, match):
     with pytest.raises(ConfigError, match=match):

@@ -32,6 +32,10 @@ CASES = {
     "fast-moving_target-cv": {"guidance": {"law": "fast", "radius": 200.0},
                               "observer": {"kind": "moving_target"},
                               "target": {"kind": "constant_velocity", "velocity": [4.0, 2.0]}},
+    # its continuous–discrete form: the update at each sample, in the controller as in the engine
+    "fast-moving_target-cd": {"guidance": {"law": "fast", "radius": 200.0},
+                              "observer": {"kind": "moving_target", "form": "continuous_discrete"},
+                              "target": {"kind": "constant_velocity", "velocity": [4.0, 2.0]}},
     "tangent-moving_target-ca": {"guidance": {"law": "tangent", "radius": 200.0},
                                  "observer": {"kind": "moving_target", "target_model": "constant_acceleration"},
                                  "target": {"kind": "constant_velocity", "velocity": [-3.0, 0.0]}},
@@ -215,7 +219,6 @@ def test_a_measured_turn_rate_is_the_observers_input():
     ({"estimate": {"mode": "truth"}}, "estimate.mode = 'truth'"),
     ({"sensor.rate": 0.0, "sensor.kind": "squared_range"}, "sensor.rate"),
     ({"observer": {"kind": "moving_target", "frame": "world"}}, "observer.frame"),
-    ({"observer": {"kind": "moving_target", "form": "continuous_discrete"}}, "observer.form"),
 ])
 def test_refuses_what_it_cannot_run_in_one_line(over, words):
     sc = Scenario().replace(**{**BASE, **over})

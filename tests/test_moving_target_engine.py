@@ -1,6 +1,7 @@
 """The moving-target observers in the batch engine: RK4 against the ``solve_ivp`` reference path,
-the fixed-kinds kernel against the generic one, the refusal of the forms the engine cannot fly, and
-the shipped scenario. Normalised unit vehicle (airspeed 1 m/s, turn radius 1 m) unless said."""
+the fixed-kinds kernel against the generic one, both forms (continuous, and continuous–discrete
+with its update at the samples), the refusal of the frame the engine cannot fly, and the shipped
+scenario. Normalised unit vehicle (airspeed 1 m/s, turn radius 1 m) unless said."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pytest
 
 import loiter
 from loiter import Scenario, engine
+from loiter.engine.layout import MET_OUTLIERS
 from loiter.errors import ConfigError
 from loiter.simulate import Prepared
 
@@ -75,12 +77,62 @@ def test_fixed_kinds_kernel_flies_the_moving_target_observer_like_the_generic_on
     assert np.isfinite(generic[0][:, -1]).all()
 
 
-@pytest.mark.parametrize("over, field", [({"frame": "world"}, "observer.frame"),
-                                         ({"form": "continuous_discrete"}, "observer.form")])
-def test_the_engine_refuses_the_forms_it_cannot_fly_in_one_line(over, field):
-    sc = Scenario().replace(**{**BASE, "observer": {"kind": "moving_target", **over}})
-    with pytest.raises(ConfigError, match=field):
+#: a noise-free sampled range for the continuous–discrete form: 10 samples per R/v (100 engine steps)
+SAMPLED = {"sensor.kind": "squared_range", "sensor.rate": 10.0}
+
+
+@pytest.mark.parametrize("model", ["constant_velocity",
+                                   pytest.param("constant_acceleration", marks=pytest.mark.slow)])
+def test_engine_and_solve_ivp_agree_on_the_continuous_discrete_form(model):
+    """The continuous–discrete form: prediction between the samples, the update at each one that
+    arrives. The lanes update the state at the tick that delivers a sample, the reference path
+    (DOP853 between ticks) at the same tick with the same compiled update: the paths differ by the
+    integrator between ticks only, so the bound is the continuous form's, 1e-6. The update does act
+    (the final state differs from the same flight in the continuous form by far more)."""
+    obs = {"kind": "moving_target", "target_model": model, "weave_amplitude": 0.0}
+    sc = scenario(model, observer={**obs, "form": "continuous_discrete"}, **SAMPLED)
+    a = final_state(loiter.simulate(sc, integrator="rk4"))
+    b = final_state(loiter.simulate(sc, integrator="reference"))
+    assert np.all(np.isfinite(a))
+    err = np.max(np.abs(a - b) / (1.0 + np.abs(b)))
+    assert err < 1e-6, err
+    c = final_state(loiter.simulate(scenario(model, observer=obs, **SAMPLED), integrator="rk4"))
+    assert np.max(np.abs(a - c) / (1.0 + np.abs(c))) > 1e3 * max(err, 1e-12)
+
+
+def test_fixed_kinds_kernel_flies_the_continuous_discrete_form_like_the_generic_one():
+    """The update at the samples in the kernel compiled for the kinds and in the generic one: bitwise
+    the same, on 20 starts with a noisy 10 Hz range, a sample of latency, dropouts and outliers
+    behind the range gate."""
+    n = 20
+    rng = np.random.default_rng(7)
+    sc = scenario("constant_velocity", **{"initial.position": rng.uniform(-4, 4, (n, 2)).tolist(),
+                                          "initial.heading": 30.0, "run.horizon": 20.0, "run.dt": 0.01,
+                                          "run.stride": 100, "sensor.kind": "range", "sensor.rate": 10.0,
+                                          "sensor.noise_std": 0.02, "sensor.latency": 1, "sensor.dropout": 0.1,
+                                          "sensor.outlier_fraction": 0.05, "sensor.outlier_std": 1.0},
+                  observer={"kind": "moving_target", "form": "continuous_discrete", "gate": 0.2})
+    pre = Prepared(sc)
+    a = pre.args(pre.y0, np.arange(n))
+    generic = _fly(engine.kernel(a.tk, a.ek, a.lk, 0, fixed_kinds=False, width=pre.width), a, n)
+    fixed = _fly(engine.kernel(a.tk, a.ek, a.lk, 0, fixed_kinds=True, width=pre.width), a, n)
+    for x, y in zip(generic, fixed):
+        assert np.array_equal(x, y, equal_nan=True)
+    assert np.isfinite(generic[0][:, -1]).all()
+    assert generic[1][:, MET_OUTLIERS].sum() > 0  # the gate had outliers to reject
+
+
+def test_the_engine_refuses_the_world_frame_in_one_line():
+    sc = Scenario().replace(**{**BASE, "observer": {"kind": "moving_target", "frame": "world"}})
+    with pytest.raises(ConfigError, match="observer.frame"):
         Prepared(sc)
+
+
+def test_the_continuous_discrete_form_needs_a_sampled_range():
+    """No samples, no updates: the form on the exact continuous range is refused, naming the fields."""
+    with pytest.raises(ConfigError) as exc:
+        scenario("constant_velocity", observer={"kind": "moving_target", "form": "continuous_discrete"})
+    assert "observer.form" in str(exc.value) and "sensor.rate" in str(exc.value)
 
 
 def test_other_observers_keep_the_width_of_fifteen():

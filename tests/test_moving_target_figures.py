@@ -218,6 +218,44 @@ def test_full_suite_figures_of_the_moving_target_observer(tmp_path):
     assert S("settle_time_median", ("target-0.3", "fast", "moving_target")) == pytest.approx(154.7, abs=0.5)
 
 
+def _observer_line(d: dict) -> str:
+    return "{ " + ", ".join(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v}" for k, v in d.items()) + " }"
+
+
+@pytest.mark.slow
+def test_the_continuous_discrete_form_gates_the_outliers(tmp_path):
+    """docs/moving-target.md, "The continuous–discrete form": target-0.3-sensor and the same with 2 %
+    of the samples outliers of 50 m, fast, 32 starts, the suite's observer in both forms (the
+    continuous–discrete one with a 10 m range gate and without). On the clean sensor the forms are
+    alike; the outliers move the continuous form's steady error (and the ungated update's) from
+    0.2 m to 0.6 m, and the gate takes them out."""
+    outliers = _SENSOR + "outlier_fraction = 0.02\noutlier_std = 50.0\n"
+    path = _suite(tmp_path, '[[scenarios]]\nname = "target-0.3-sensor"\nstarts = "far"\ntarget_speed = 0.3\n' + _SENSOR
+                  + '[[scenarios]]\nname = "target-0.3-outliers"\nstarts = "far"\ntarget_speed = 0.3\n' + outliers)
+    cd = SUITE_OBSERVER | {"form": "continuous_discrete"}
+    text = path.read_text().replace("[laws]", f"cd_gate = {_observer_line(cd | {'gate': '10 m'})}\n"
+                                              f"cd_nogate = {_observer_line(cd)}\n[laws]")
+    text = text.replace('fast = { observers = ["kalman_like", "moving_target"] }',
+                        'fast = { observers = ["moving_target", "cd_gate", "cd_nogate"] }')
+    path.write_text(text.replace('sliding_mode = { observers = ["differentiator"] }\n', ""))
+    ds = run_compare(path)
+    cell = {(str(s), str(o)): i for i, (s, o) in enumerate(zip(ds["scenario"].values, ds["observer"].values))}
+    # (steady mean error [m], t50, t90 [s], final velocity error [m/s])
+    expected = {("target-0.3-sensor", "moving_target"): (0.196, 157.5, 206.7, 0.0038),
+                ("target-0.3-sensor", "cd_gate"): (0.188, 158.9, 210.7, 0.0031),
+                ("target-0.3-sensor", "cd_nogate"): (0.192, 157.7, 211.0, 0.0031),
+                ("target-0.3-outliers", "moving_target"): (0.638, 159.5, 211.1, 0.0109),
+                ("target-0.3-outliers", "cd_gate"): (0.195, 159.6, 219.6, 0.0034),
+                ("target-0.3-outliers", "cd_nogate"): (0.623, 157.8, 211.2, 0.0116)}
+    for key, (err, t50, t90, verr) in expected.items():
+        S = lambda f: float(ds[f"summary_{f}"].values[cell[key]])
+        assert S("failed") == 0.0, key
+        assert S("steady_mean_error") == pytest.approx(err, abs=0.005), key
+        assert S("settle_time_median") == pytest.approx(t50, abs=0.5), key
+        assert S("settle_time_p90") == pytest.approx(t90, abs=0.5), key
+        assert S("final_velocity_error") == pytest.approx(verr, abs=0.0004), key
+
+
 _CIRCLE = """[[scenarios]]
 name = "target-circle-0.2"
 description = "Target on a circle of 500 m at 0.2 of the airspeed, the range sensor."
@@ -234,7 +272,7 @@ def test_circling_target_with_the_acceleration_model_is_not_held_within_5_m(tmp_
     """docs/moving-target.md, "The circling target": the target on a circle of 500 m at 0.2 v, 32
     starts, the range sensor. The 7-state (constant-velocity) and the 11-state (constant-acceleration)
     observers with the suite's settings, the latter with and without the acceleration term in the
-    command (``a_max = 0``): none holds the 5 % band; the acceleration model halves the steady error,
+    command (``a_max = 0``) and in the continuous–discrete form: none holds the 5 % band; the acceleration model halves the steady error,
     the acceleration term takes off a little more and leaves about 16.5 m (the figure asked for, 5 m,
     is not met). They fly θ = 0.5, the observer's default: the suite's longer memory (0.35, chosen
     for a target of constant velocity) makes the circling target's error larger
@@ -247,11 +285,14 @@ def test_circling_target_with_the_acceleration_model_is_not_held_within_5_m(tmp_
         d = observer | over
         return "{ " + ", ".join(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v}" for k, v in d.items()) + " }"
 
+    ca_cd = {'target_model': 'constant_acceleration', 'form': 'continuous_discrete', 'gate': '10 m'}
     text = text.replace("[laws]", f"moving_target_ca = {line({'target_model': 'constant_acceleration'})}\n"
                         f"moving_target_ca_noterm = {line({'target_model': 'constant_acceleration', 'a_max': 0.0})}\n"
+                        f"moving_target_ca_cd = {line(ca_cd)}\n"
                         "[laws]")
     text = text.replace('fast = { observers = ["kalman_like", "moving_target"] }',
-                        'fast = { observers = ["moving_target", "moving_target_ca", "moving_target_ca_noterm"] }')
+                        'fast = { observers = ["moving_target", "moving_target_ca", "moving_target_ca_noterm", '
+                        '"moving_target_ca_cd"] }')
     text = text.replace('sliding_mode = { observers = ["differentiator"] }\n', "")
     path.write_text(text)
     ds = run_compare(path)
@@ -262,6 +303,10 @@ def test_circling_target_with_the_acceleration_model_is_not_held_within_5_m(tmp_
         assert ds["summary_failed"].values[i] == 1.0
         assert ds["summary_capture_failed"].values[i] == 0.0
     assert err[ca_i] == pytest.approx(16.55, abs=0.05)
+    # the continuous–discrete form (10 m gate) of the same lift: no better, the model is the limit
+    cd = obs.index("moving_target_ca_cd")
+    assert ds["summary_capture_failed"].values[cd] == 0.0 and ds["summary_failed"].values[cd] == 1.0
+    assert err[cd] == pytest.approx(16.91, abs=0.05)
     assert err[nt] == pytest.approx(18.7, abs=1.0)
     assert err[cv] == pytest.approx(39.1, abs=2.0)
     assert ds["summary_failed"].values[cv] == 1.0 and ds["summary_capture_failed"].values[cv] == 1.0

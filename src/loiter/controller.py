@@ -23,9 +23,11 @@ user's own law and the continuous (exact, unsampled) sensor are refused: an onli
 only the range.
 
 The moving-target observer (``observer.kind = "moving_target"``, docs/theory.md §9) runs as in the
-engine — its body frame's continuous form, the law flown relative to the estimated target motion,
-the approach weave — since all of it is inside :func:`loiter.engine.rhs`; its world frame and
-continuous–discrete form, which the engine does not fly, are refused by its ``pack``.
+engine — its body frame, the law flown relative to the estimated target motion, the approach weave
+— since all of it is inside :func:`loiter.engine.rhs`; in its continuous–discrete form each range
+sample that arrives is given to the observer's update (:func:`loiter.observers.sample_update`,
+weighted by the sensor's period as in the engine) before the command is made. Its world frame,
+which the engine does not fly, is refused by its ``pack``.
 
 ``to_dict()`` / :meth:`Controller.from_dict` carry the whole state as JSON-safe data; the round trip
 is exact (floats are written in full by :mod:`json`).
@@ -218,6 +220,8 @@ class Controller:
         self._wind = np.zeros(WIND_PARAMS)  # still air (kind 0, steady): the wind enters only the true motion
         self._sp = sc.sensor.pack(norm)
         self._dt = sc.run.dt / norm.time
+        # the weight of a sample's update: the sensor's period in whole engine steps, as the engine's tick
+        self._wgt = round(sc.sensor.period / sc.run.dt) * self._dt
 
     # --- the interface ---------------------------------------------------------------------------
     def update(self, t: float, range_m: float | None, turn_rate_measured: float | None = None) -> Command:
@@ -246,6 +250,10 @@ class Controller:
                 self._start(t, s)
             self._s_held = s
             self._samples += 1
+            if observers.has_sample_update(self._ek):
+                ne = observers.n_states(self._ek)
+                e = self._y[engine.IE:engine.IE + ne]
+                e[:] = observers.sample_update(self._ek, self._ep, tuple(e), s, self._wgt)
         else:
             self._missing += 1
         if not self._initialised:

@@ -200,6 +200,9 @@ class Scenario(Frozen):
                 raise ValueError(f"sensor.latency: {self.sensor.latency} samples "
                                  f"({self.sensor.latency * self.sensor.period:g} s) must be shorter than "
                                  f"run.horizon ({self.run.horizon:g} s)")
+        if getattr(self.observer, "form", "continuous") == "continuous_discrete" and self.sensor.continuous:
+            raise ValueError("observer.form: 'continuous_discrete' updates at the range sensor's samples; "
+                             "it needs sensor.rate > 0 Hz (rate = 0 is the exact continuous range)")
         g_period = getattr(self.guidance, "sample_period", 0.0)  # a sampled law (time_optimal.rate)
         if g_period > 0.0:
             ratio = g_period / self.run.dt

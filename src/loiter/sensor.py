@@ -15,8 +15,10 @@ is continuous and exact (noise needs a sample rate). Otherwise it is sampled at 
 of samples never arrives and an ``outlier_fraction`` arrives with an extra error of standard
 deviation ``outlier_std``. **The observer always runs on the last measurement that arrived**: a
 dropped sample keeps the previous value held, and until the first (delayed) sample arrives the
-observer sees no innovation (the held value is its own prediction ``ẑ1(0)``). All draws are seeded
-and counter-based (:mod:`loiter.rng`).
+observer sees no innovation (the held value is its own prediction ``ẑ1(0)``). An observer in
+continuous–discrete form (``moving_target``'s ``form = "continuous_discrete"``) also takes an
+update at each sample that arrives, at the tick it arrives (:func:`loiter.observers.sample_update`).
+All draws are seeded and counter-based (:mod:`loiter.rng`).
 
 The measurement model (what ``kind`` names) is a component kind: a :class:`MeasurementKind` (kind,
 name, compiled ``measure(p, ρ²) -> m`` and its inverse ``squared_range(p, m) -> s``, the unit of

@@ -235,10 +235,13 @@ def _validate(suite: CompareSuite) -> list[_Cell]:
         base = scenario_from_dict(suite.base)
     except ConfigError as exc:
         raise ConfigError(f"base: {exc}") from None
-    # each observer and each law alone on the base scenario (their own parameter errors)
+    # each observer and each law alone on the base scenario (their own parameter errors; an observer
+    # that updates at the range samples is checked on a sampled range, the cells say where it has none)
+    sampled = base if not base.sensor.continuous else base.replace(sensor={"kind": "range", "rate": 10.0})
     for name, section in suite.observers.items():
+        on = sampled if isinstance(section, dict) and section.get("form") == "continuous_discrete" else base
         try:
-            base.replace(observer=section)
+            on.replace(observer=section)
         except ConfigError as exc:
             raise _reprefix(exc, "observer", f"observers.{name}") from None
     for name, entry in suite.laws.items():

@@ -148,6 +148,28 @@ def _hold_covariance_compiled(l, W, width, ek, w, h):
     return _hold_covariance
 
 
+def _update_at_sample(l, W, row_y, y, ek, s, wgt):
+    """An observer that updates at the range samples (:func:`loiter.observers.sample_update`): its
+    state in lane ``l``'s row ``row_y`` (the full state tuple ``y`` read from there) rewritten for
+    the sample ``s`` of weight ``wgt`` that has just arrived. Every other observer: nothing."""
+    if observers.has_sample_update(ek):
+        e = observers.sample_update(ek, _col(W, R_EP, observers.N_PARAMS, l), y[IE:], s, wgt)
+        store(W, at(row_y + IE, l), LANES, e, observers.n_states(ek))
+
+
+@overload(_update_at_sample, jit_options=DISPATCH_JIT_OPTIONS, prefer_literal=True)
+def _update_at_sample_compiled(l, W, row_y, y, ek, s, wgt):
+    """Compiled as above, or, in a kernel compiled for a fixed observer without an update, as
+    nothing (no update compiled at all)."""
+    kind = literal_kind(ek)
+    if kind is not None and not observers.has_sample_update(kind):
+        def nothing(l, W, row_y, y, ek, s, wgt):
+            return None
+
+        return nothing
+    return _update_at_sample
+
+
 @jit
 def stage1(l, W, a, zeros, tk, wk, ek, lk, lo2, hi2, div2, lo2c, hi2c):
     """Stage 1 of lane ``l``'s step: ``k1`` at the step's start, and the per-step metrics (branch-free);
@@ -263,12 +285,13 @@ def stage4(l, W, a, zeros, tk, wk, ek, lk):
 
 
 @jit
-def _tick(l, W, a, zeros, k, t, row_y, rid, tk, n_ring):
-    """Clock tick ``k`` of lane ``l`` at time ``t`` on the state stored from row ``row_y``."""
+def _tick(l, W, a, zeros, k, t, row_y, rid, tk, ek, n_ring):
+    """Clock tick ``k`` of lane ``l`` at time ``t`` on the state stored from row ``row_y``; a sample
+    that arrives is given to an observer that updates at samples (its state rewritten in place)."""
     width = len(zeros)
     y = load(W, at(row_y, l), LANES, width, zeros)
     ring, ring_ok = _ring(W, ring_row(width), n_ring, l)
-    s_held, gx, gy, dr, ou = tick_update(k, t, y, _col(W, R_SP, sensor.N_PARAMS, l), tk,
+    s_held, gx, gy, dr, ou, fresh = tick_update(k, t, y, _col(W, R_SP, sensor.N_PARAMS, l), tk,
                                          _col(W, R_TP, targets.N_PARAMS, l), _col(W, R_WIND, wind_model.N_PARAMS, l),
                                          a.tick * a.dt, a.seed, rid, ring, ring_ok, W[at(R_SHELD, l)],
                                          W[at(R_GX, l)], W[at(R_GY, l)])
@@ -278,6 +301,8 @@ def _tick(l, W, a, zeros, k, t, row_y, rid, tk, n_ring):
     W[at(R_NDROP, l)] += dr
     W[at(R_NOUT, l)] += ou
     W[at(R_TICK, l)] = k + 1
+    if fresh:
+        _update_at_sample(l, W, row_y, y, ek, s_held, a.tick * a.dt)
 
 
 @jit(hot=False)
@@ -309,7 +334,7 @@ def _load_run(l, i, W, n_rows, a, zeros, ns, tk, ek):
     W[at(R_NEXT_TICK, l)] = a.tick
     W[at(R_CODE, l)] = GO
     lat = int(W[at(R_SP + sensor.I_LATENCY, l)])
-    _tick(l, W, a, zeros, np.int64(0), 0.0, r_y, a.run_ids[i], tk, lat + 1)
+    _tick(l, W, a, zeros, np.int64(0), 0.0, r_y, a.run_ids[i], tk, ek, lat + 1)
 
 
 @jit
@@ -461,7 +486,7 @@ def run_group(W, r0, r1, a, zeros, tk, wk, ek, lk, rec, met, status):
                 if step + 1.0 == W[at(R_NEXT_TICK, l)]:
                     rid = a.run_ids[int(W[at(R_RUN, l)])]
                     lat = int(W[at(R_SP + sensor.I_LATENCY, l)])
-                    _tick(l, W, a, zeros, int(W[at(R_TICK, l)]), (step + 1.0) * dt, r_y, rid, tk, lat + 1)
+                    _tick(l, W, a, zeros, int(W[at(R_TICK, l)]), (step + 1.0) * dt, r_y, rid, tk, ek, lat + 1)
                     W[at(R_NEXT_TICK, l)] += a.tick
                 continue
             _finish(l, W, a, zeros, t, int(code), r_y if code == NON_FINITE else r_yold, ek, ns, met, status)

@@ -24,7 +24,9 @@ def run_reference(a: RunArgs, i: int, rtol=1e-10, atol=1e-12, method="DOP853", d
     returns the recording (n_rec, N_REC).
 
     The discrete processes use the same compiled functions as the RK4 kernels; between ticks the
-    measurement and gust are held, so the adaptive integrator sees a smooth right-hand side.
+    measurement and gust are held, so the adaptive integrator sees a smooth right-hand side, and an
+    observer that updates at samples (the continuous–discrete form) is updated at the tick that
+    delivers one, as in the lanes.
     """
     from scipy.integrate import solve_ivp  # here: importing it costs 0.3 s, and only this path needs it
 
@@ -66,8 +68,10 @@ def run_reference(a: RunArgs, i: int, rtol=1e-10, atol=1e-12, method="DOP853", d
         s0 = min(k * tick, n_steps)
         t0 = s0 * dt
         if s0 % tick == 0:
-            s_held, gx, gy, _, _ = tick_update(k, t0, y, sp, tk, tp, wind, tick * dt, a.seed, run_id,
-                                               ring, ring_ok, s_held, gx, gy)
+            s_held, gx, gy, _, _, fresh = tick_update(k, t0, y, sp, tk, tp, wind, tick * dt, a.seed, run_id,
+                                                      ring, ring_ok, s_held, gx, gy)
+            if fresh and observers.has_sample_update(ek):
+                y[IE:] = observers.sample_update(ek, ep, tuple(y[IE:]), s_held, tick * dt)
         if s0 % stride == 0:
             record(s0 // stride, t0, y)
         if s0 == n_steps:

@@ -108,9 +108,12 @@ def derivative(t, y, dy, s_held, continuous, gx, gy, veh, tk, tp, wind, ek, ep, 
 @jit
 def tick_update(k, t, y, sp, tk, tp, wind, tick_dt, seed, rid, ring, ring_ok, s_held, gx, gy):
     """Discrete clock tick ``k`` at time ``t`` for the state tuple ``y``: take a sensor sample,
-    deliver the delayed one, and advance the gust. Returns ``(s_held, gx, gy, dropped, outlier)``."""
+    deliver the delayed one, and advance the gust. Returns ``(s_held, gx, gy, dropped, outlier,
+    delivered)``: ``delivered``, whether a sample arrived at this tick (it is then ``s_held``; the
+    caller gives it to an observer that updates at samples, :func:`loiter.observers.sample_update`)."""
     dropped = False
     outlier = False
+    delivered = False
     if sp[sensor.I_CONTINUOUS] < 0.5:
         xT, yT, _, _ = target_state(tk, tp, t)
         px = y[IX] - xT
@@ -123,5 +126,6 @@ def tick_update(k, t, y, sp, tk, tp, wind, tick_dt, seed, rid, ring, ring_ok, s_
         lat = n - 1
         if k >= lat and ring_ok[(k - lat) % n]:
             s_held = ring[(k - lat) % n]
+            delivered = True
     gx, gy = gust_update(wind, gx, gy, tick_dt, seed, rid, k)
-    return s_held, gx, gy, dropped, outlier
+    return s_held, gx, gy, dropped, outlier, delivered

@@ -3,8 +3,9 @@
 Each observer is a frozen config object (validated parameters, ``pack``, ``initial_state``,
 ``stiffness``, its number of states ``n_states``) plus compiled functions of its state, declared
 once with :func:`register` (kind, name, state size, ``rates`` and optionally ``estimate`` and
-``local_stiffness``). :func:`n_states`, :func:`estimate`, :func:`rates`, :func:`stiffness` and
-:func:`feeds_back_input` dispatch on the integer kind; their compiled bodies are generated from
+``local_stiffness``, ``sample_update``). :func:`n_states`, :func:`estimate`, :func:`rates`,
+:func:`stiffness`, :func:`feeds_back_input`, :func:`has_sample_update` and :func:`sample_update`
+dispatch on the integer kind; their compiled bodies are generated from
 the registered observers, and are the only places the batch engine calls an observer from. The observer's input ``u`` is the flown turn rate (what a gyro measures), which
 equals the commanded one unless the vehicle has turn dynamics.
 
@@ -31,8 +32,8 @@ from .. import _jit
 from .._registry import DISPATCH_JIT_OPTIONS, Dispatch, Registry, config_field
 
 __all__ = ["N_PARAMS", "OBSERVERS", "ObserverKind", "max_states", "register", "registered", "STATE_FEEDBACK", "LUENBERGER", "LuenbergerObserver", "Observer",
-           "StateFeedback", "derivative", "error_matrix", "estimate", "feeds_back_input", "n_states", "rates",
-           "stiffness",
+           "StateFeedback", "derivative", "error_matrix", "estimate", "feeds_back_input", "has_sample_update",
+           "n_states", "rates", "sample_update", "stiffness",
            "DIFFERENTIATOR", "SuperTwistingDifferentiator",
            "EKF", "EKFObserver", "KALMAN_LIKE", "KalmanLikeObserver", "MovingTargetObserver"]
 
@@ -47,7 +48,12 @@ class ObserverKind:
       from the sensor, ``u``: the flown turn rate);
     * ``estimate(p, e)`` -> ``(ẑ1, ẑ2, ẑ3)``; ``None``: the first three states are the estimate;
     * ``local_stiffness(p, e, u, t)`` -> a bound on ``|λ|`` of its Jacobian block; ``None``: 0;
-    * ``feeds_back_input``: whether the estimate is driven by ``u`` (the factor on a law's loop gain).
+    * ``feeds_back_input``: whether the estimate is driven by ``u`` (the factor on a law's loop gain);
+    * ``sample_update(p, e, s, wgt)`` -> a tuple of ``n_states`` numbers: the state once the range
+      sample ``s`` (the squared range) has arrived, ``wgt`` the sensor's sample period (normalised),
+      for an observer in continuous–discrete form (its ``rates`` then predict between samples);
+      the engine calls it at each clock tick that delivers a sample. ``None``: no update (the
+      observer runs on the held sample, through its ``rates``).
 
     ``truth``: the estimate is the true ``z`` (state feedback; no states of its own).
     ``config``: its config class (``kind: Literal[name] = name``, ``pack(norm) -> (kind, p)``,
@@ -64,10 +70,11 @@ class ObserverKind:
     feeds_back_input: bool = True
     truth: bool = False
     config: type | None = None
+    sample_update: Callable | None = None
 
 
 OBSERVERS: Registry[ObserverKind] = Registry("observer", tag="kind",
-                                             functions=("rates", "estimate", "local_stiffness"))
+                                             functions=("rates", "estimate", "local_stiffness", "sample_update"))
 _REGISTRY = OBSERVERS._entries
 
 
@@ -152,6 +159,21 @@ def feeds_back_input(kind):
     return _DISPATCH["feeds_back_input"].plain(0)(kind)
 
 
+def has_sample_update(kind):
+    """Whether the observer ``kind`` takes an update at each range sample that arrives
+    (:func:`sample_update`; a compile-time constant in the kernels compiled for fixed kinds)."""
+    return _DISPATCH["has_sample_update"].plain(0)(kind)
+
+
+def sample_update(kind, p, e, s, wgt):
+    """The observer's state ``e`` once the range sample ``s`` (the squared range, normalised) has
+    arrived, ``wgt`` the sample period (normalised): a tuple as long as ``e`` (its entries after
+    the observer's own ``n_states`` as they were; ``e`` itself, as a tuple, for an observer without
+    an update)."""
+    width, kinds = _fits(len(e))
+    return _DISPATCH["sample_update"].plain(width, kinds=kinds)(kind, p, e, s, wgt)
+
+
 def derivative(kind, p, e, s, u, t, de):
     """:func:`rates` written into the array ``de`` (its first ``n_states(kind)`` entries)."""
     d = rates(kind, p, e, s, u, t)
@@ -195,6 +217,21 @@ def _rates_default(width) -> str:
     return tuple_display(["nan"] * width)
 
 
+def _update_branch(o: ObserverKind, bind, width) -> str | None:
+    from ..engine.tuples import tuple_display
+
+    if o.sample_update is None:
+        return None
+    rest = tuple_display(f"e[{m}]" for m in range(o.n_states, width))
+    return f"return {bind(f'update_{o.kind}', o.sample_update)}(p, e, s, wgt) + {rest}"
+
+
+def _update_default(width) -> str:
+    from ..engine.tuples import tuple_display
+
+    return tuple_display(f"e[{m}]" for m in range(width))
+
+
 def _stiffness_branch(o: ObserverKind, bind, width) -> str | None:
     if o.local_stiffness is None:
         return None
@@ -208,7 +245,10 @@ _DISPATCH = {
         ("feeds_back_input", "kind", lambda o, bind, w: f"return {1.0 if o.feeds_back_input else 0.0}", "1.0"),
         ("estimate", "kind, p, e, z1, z2, z3", _estimate_branch, "nan, nan, nan"),
         ("rates", "kind, p, e, s, u, t", _rates_branch, _rates_default),
-        ("stiffness", "kind, p, e, u, t", _stiffness_branch, "0.0"))}
+        ("stiffness", "kind, p, e, u, t", _stiffness_branch, "0.0"),
+        ("has_sample_update", "kind", lambda o, bind, w: "return True" if o.sample_update is not None else None,
+         "False"),
+        ("sample_update", "kind, p, e, s, wgt", _update_branch, _update_default))}
 OBSERVERS.freeze_when(lambda: any(d.generated for d in _DISPATCH.values()) or _jit.engine_compiled())
 
 
@@ -238,6 +278,17 @@ def _rates(kind, p, e, s, u, t):
 def _stiffness(kind, p, e, u, t):
     width, kinds = _fits(_width(e))
     return _DISPATCH["stiffness"].compiled_body(width, kinds=kinds, kind=kind)
+
+
+@overload(has_sample_update, jit_options=_JIT_OPTIONS, prefer_literal=True)
+def _has_sample_update(kind):
+    return _DISPATCH["has_sample_update"].compiled_body(0, kind=kind)
+
+
+@overload(sample_update, jit_options=_JIT_OPTIONS, prefer_literal=True)
+def _sample_update(kind, p, e, s, wgt):
+    width, kinds = _fits(_width(e))
+    return _DISPATCH["sample_update"].compiled_body(width, kinds=kinds, kind=kind)
 
 
 @overload(derivative, jit_options={"error_model": "numpy"})

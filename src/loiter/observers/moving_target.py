@@ -184,16 +184,14 @@ class MovingTargetObserver(Frozen):
         return (self.theta + 2.0 * symmetric_bound(self.model)) * self.floor
 
     def pack(self, norm: Normalisation, standalone: bool = False) -> tuple[int, np.ndarray]:
-        """The kind and parameter row. The batch engine flies the body frame's continuous form;
-        the world frame (which needs the heading, not passed to observers by the engine) and the
-        continuous–discrete form (which needs an update at the sensor's samples) are components
-        for now: ``standalone=True`` packs them for use outside the engine."""
+        """The kind and parameter row. The batch engine flies the body frame, in either form (the
+        continuous–discrete form's update at each range sample that arrives,
+        :func:`loiter.observers.sample_update`); the world frame (which needs the heading, not
+        passed to observers by the engine) is a component for now: ``standalone=True`` packs it for
+        use outside the engine."""
         if not standalone and self.frame != "body":
             raise ConfigError("observer.frame: 'world' needs the heading, which the batch engine does not give "
                               "observers yet; the engine flies frame = 'body' (the turn rate only)")
-        if not standalone and self.form != "continuous":
-            raise ConfigError("observer.form: 'continuous_discrete' needs an update at the sensor's samples, "
-                              "which the batch engine does not make yet; the engine flies form = 'continuous'")
         p = np.zeros(N_PARAMS)
         p[P_THETA] = self.theta
         p[P_FLOOR_RATE] = self.floor_rate
@@ -353,7 +351,7 @@ def local_stiffness(kind, p, e, u, ch, sh):
     return K.stiffness_ca_world(th, g, e, u, ch, sh)
 
 
-# --- the engine's entries (observers.register): the body frame's continuous form ------------------
+# --- the engine's entries (observers.register): the body frame, both forms ------------------------------
 
 @jit
 def engine_rates_cv(p, e, s, u, t):
@@ -375,11 +373,22 @@ def engine_stiffness_ca(p, e, u, t):
     return K.stiffness_ca_body(p[P_THETA], p[P_CONTINUOUS], e, u, 1.0, 0.0)
 
 
-# the engine's dispatch: the body-frame continuous forms (docs/moving-target.md), one kind per lift
-# (one config class: its ``lift`` field picks the kind it packs)
+@jit
+def engine_update_cv(p, e, s, wgt):
+    return update_cv(MT_CV_BODY, p, e, s, wgt)
+
+
+@jit
+def engine_update_ca(p, e, s, wgt):
+    return update_ca(MT_CA_BODY, p, e, s, wgt)
+
+
+# the engine's dispatch: the body frame (docs/moving-target.md), one kind per lift (one config class:
+# its ``target_model`` field picks the kind it packs), both forms (the form is a parameter: the
+# continuous form's update returns the state unchanged)
 from . import ObserverKind, register  # noqa: E402 — the registry is defined before this module is imported
 
 register(ObserverKind(MT_CV_BODY, "moving_target", n_total(7), engine_rates_cv, local_stiffness=engine_stiffness_cv,
-                      config=MovingTargetObserver))
+                      config=MovingTargetObserver, sample_update=engine_update_cv))
 register(ObserverKind(MT_CA_BODY, "moving_target_constant_acceleration", n_total(11), engine_rates_ca,
-                      local_stiffness=engine_stiffness_ca))
+                      local_stiffness=engine_stiffness_ca, sample_update=engine_update_ca))
