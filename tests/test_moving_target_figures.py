@@ -401,6 +401,36 @@ def test_the_velocity_one_revolution_after_capture_on_other_noise_draws(tmp_path
         assert got == pytest.approx(expected[theta], abs=0.002), theta
 
 
+@pytest.mark.slow
+def test_the_velocity_one_revolution_after_capture_in_the_continuous_discrete_form(tmp_path):
+    """docs/moving-target.md: the same cell and the same four sets of noise draws as above, the
+    suite's observer in the continuous–discrete form (with a 10 m range gate and without): the worst
+    run's velocity error one revolution after capture is 0.050–0.074 m/s on every set, against
+    0.084–0.112 m/s in the continuous form, and the median run's falls from 0.027 to 0.015–0.021 m/s.
+    The settle times are the cell's (each start flown as its run of the comparison's cell): those of
+    ``test_the_continuous_discrete_form_gates_the_outliers`` on the cell's own draws."""
+    text = default_suite_path().read_text()
+    head, _, rest = text.partition("[[scenarios]]")
+    cell = [b for b in rest.split("[[scenarios]]") if 'name = "target-0.3-sensor"' in b]
+    assert len(cell) == 1 and "theta = 0.35, " in head
+    # (worst, median error after a revolution [m/s]) per set of draws, and the cell's t50 [s]
+    expected = {'form = "continuous_discrete", gate = "10 m", ':
+                ((0.0548, 0.0192), (0.0737, 0.0149), (0.0591, 0.0174), (0.0589, 0.0209), 158.9),
+                'form = "continuous_discrete", ': ((0.0552, 0.0176), (0.0497, 0.0180), (0.0572, 0.0162),
+                                                   (0.0537, 0.0186), 157.7)}
+    for j, (form, want) in enumerate(expected.items()):
+        path = tmp_path / f"cd-{j}.toml"
+        path.write_text(head.replace("theta = 0.35, ", form + "theta = 0.35, ") + "[[scenarios]]" + cell[0])
+        for k in range(4):
+            n = velocity_numbers(moving_target_flights(path, tmp_path / f"{j}-{k}", noise_offset=32 * k)[0])
+            assert n["converged"] == 32, (form, k)
+            got = (n["velocity_error_after_revolution_max_m_per_s"], n["velocity_error_after_revolution_median_m_per_s"])
+            assert got == pytest.approx(want[k], abs=0.002), (form, k)
+            assert got[0] < 0.1
+            if k == 0:
+                assert n["settle_time_median_s"] == pytest.approx(want[4], abs=0.5), form
+
+
 def _circling_flight(theta: float, a_max: float = 0.1, floor: float = 1e-3):
     """The suite's first far start against the circling target (500 m, 0.2 v), the **exact** range,
     the 11-state observer with the suite's settings, forgetting rate ``theta`` and information floor
