@@ -36,6 +36,11 @@ CASES = {
     "fast-moving_target-cd": {"guidance": {"law": "fast", "radius": 200.0},
                               "observer": {"kind": "moving_target", "form": "continuous_discrete"},
                               "target": {"kind": "constant_velocity", "velocity": [4.0, 2.0]}},
+    # the constant-jerk lift's covariance-form Kalman filter (continuous–discrete only)
+    "fast-moving_target-cj": {"guidance": {"law": "fast", "radius": 200.0},
+                              "observer": {"kind": "moving_target", "target_model": "constant_jerk",
+                                           "form": "continuous_discrete"},
+                              "target": {"kind": "circle", "radius": 500.0, "speed": 4.0}},
     "tangent-moving_target-ca": {"guidance": {"law": "tangent", "radius": 200.0},
                                  "observer": {"kind": "moving_target", "target_model": "constant_acceleration"},
                                  "target": {"kind": "constant_velocity", "velocity": [-3.0, 0.0]}},
@@ -50,9 +55,10 @@ def _true_range(ds, j):
     return float(np.hypot(ds.x.values[0, j] - ds.target_x.values[0, j], ds.y.values[0, j] - ds.target_y.values[0, j]))
 
 
-#: slow: the 12-state lift's case replays the flight three times (the one-ulp sensitivity)
-@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c == "tangent-moving_target-ca" else c
-                                  for c in CASES])
+#: slow: the 12-state and the constant-jerk lifts' cases replay the flight three times (the one-ulp
+#: sensitivity), the latter on a kernel of its own
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow)
+                                  if c in ("tangent-moving_target-ca", "fast-moving_target-cj") else c for c in CASES])
 def test_replayed_ranges_give_the_engines_commands_to_round_off(case, monkeypatch):
     """Fed the ranges of simulate()'s own flight at the sensor instants, the controller's observer
     and law reproduce the engine's estimate and command at those instants: between samples both
@@ -88,11 +94,14 @@ def test_replayed_ranges_give_the_engines_commands_to_round_off(case, monkeypatc
     zhat = ds.zhat.values[0]
     worst_u, worst_z = float(np.max(np.abs(u - ds.u.values[0]))), rel(z, zhat)
     bound_u = bound_z = 1e-9
-    if sc.observer.kind == "moving_target" and sc.observer.target_model == "constant_acceleration":
+    if sc.observer.kind == "moving_target" and sc.observer.target_model in ("constant_acceleration", "constant_jerk"):
         moved = [replay(1.0 + s * 2.2e-16) for s in (1.0, -1.0)]
         ulp_u = max(float(np.max(np.abs(m[0] - u))) for m in moved)
         ulp_z = max(rel(m[1], z) for m in moved)
-        assert ulp_u < 1e-8 and ulp_z < 1e-8, (ulp_u, ulp_z)  # round-off, not a sensitivity hiding a difference
+        # round-off, not a sensitivity hiding a difference; the constant-jerk filter's is larger (it
+        # weighs each sample by the inverse of the range noise it assumes: measured 4.3e-7 on the command)
+        sane = 1e-6 if sc.observer.target_model == "constant_jerk" else 1e-8
+        assert ulp_u < sane and ulp_z < sane, (ulp_u, ulp_z)
         bound_u, bound_z = max(bound_u, 2.0 * ulp_u), max(bound_z, 2.0 * ulp_z)
     assert worst_u < bound_u, (worst_u, bound_u)
     assert worst_z < bound_z, (worst_z, bound_z)

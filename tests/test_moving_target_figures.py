@@ -256,6 +256,31 @@ def test_the_continuous_discrete_form_gates_the_outliers(tmp_path):
         assert S("final_velocity_error") == pytest.approx(verr, abs=0.0004), key
 
 
+@pytest.mark.slow
+def test_the_constant_jerk_filter_on_targets_that_do_not_turn(tmp_path):
+    """docs/moving-target.md, "The circling target": the constant-jerk filter's price where its
+    process noise models nothing — a target moving straight at 0.3 v and a fixed target, the suite's
+    range sensor, fast, 32 starts, against the suite's constant-velocity observer: every run
+    converges, but with 2.5–4.5 times the steady error and some 100–170 s more to the 5 % band."""
+    path = _suite(tmp_path, '[[scenarios]]\nname = "target-0.3-sensor"\nstarts = "far"\ntarget_speed = 0.3\n'
+                  + _SENSOR + '[[scenarios]]\nname = "range-sensor"\nstarts = "far"\n' + _SENSOR)
+    cj = SUITE_OBSERVER | {"target_model": "constant_jerk", "form": "continuous_discrete", "gate": "10 m"}
+    text = path.read_text().replace("[laws]", f"moving_target_cj = {_observer_line(cj)}\n[laws]")
+    text = text.replace('fast = { observers = ["kalman_like", "moving_target"] }',
+                        'fast = { observers = ["moving_target", "moving_target_cj"] }')
+    path.write_text(text.replace('sliding_mode = { observers = ["differentiator"] }\n', ""))
+    ds = run_compare(path)
+    cell = {(str(s), str(o)): i for i, (s, o) in enumerate(zip(ds["scenario"].values, ds["observer"].values))}
+    # (steady mean error [m], t50 [s])
+    expected = {("target-0.3-sensor", "moving_target"): (0.196, 157.5), ("target-0.3-sensor", "moving_target_cj"): (0.886, 324.2),
+                ("range-sensor", "moving_target"): (0.194, 156.7), ("range-sensor", "moving_target_cj"): (0.472, 249.6)}
+    for key, (err, t50) in expected.items():
+        S = lambda f: float(ds[f"summary_{f}"].values[cell[key]])
+        assert S("failed") == 0.0, key
+        assert S("steady_mean_error") == pytest.approx(err, abs=0.005), key
+        assert S("settle_time_median") == pytest.approx(t50, abs=0.5), key
+
+
 _CIRCLE = """[[scenarios]]
 name = "target-circle-0.2"
 description = "Target on a circle of 500 m at 0.2 of the airspeed, the range sensor."
@@ -268,13 +293,14 @@ speed = "4.4704 m/s"
 
 
 @pytest.mark.slow
-def test_circling_target_with_the_acceleration_model_is_not_held_within_5_m(tmp_path):
+def test_circling_target_is_held_within_5_m_by_the_constant_jerk_filter_only(tmp_path):
     """docs/moving-target.md, "The circling target": the target on a circle of 500 m at 0.2 v, 32
     starts, the range sensor. The 7-state (constant-velocity) and the 11-state (constant-acceleration)
     observers with the suite's settings, the latter with and without the acceleration term in the
-    command (``a_max = 0``) and in the continuous–discrete form: none holds the 5 % band; the acceleration model halves the steady error,
-    the acceleration term takes off a little more and leaves about 16.5 m (the figure asked for, 5 m,
-    is not met). They fly θ = 0.5, the observer's default: the suite's longer memory (0.35, chosen
+    command (``a_max = 0``) and in the continuous–discrete form: none holds the 5 % band; the
+    acceleration model halves the steady error, the acceleration term takes off a little more and
+    leaves about 16.5 m. The constant-jerk lift's Kalman filter (its defaults, a 10 m gate) holds
+    the band in every run, at 2.04 m of steady error: the figure asked for, 5 m. They fly θ = 0.5, the observer's default: the suite's longer memory (0.35, chosen
     for a target of constant velocity) makes the circling target's error larger
     (``test_the_circling_target_is_limited_by_the_estimate_not_by_the_guidance``)."""
     observer = SUITE_OBSERVER | {"theta": 0.5}
@@ -289,10 +315,11 @@ def test_circling_target_with_the_acceleration_model_is_not_held_within_5_m(tmp_
     text = text.replace("[laws]", f"moving_target_ca = {line({'target_model': 'constant_acceleration'})}\n"
                         f"moving_target_ca_noterm = {line({'target_model': 'constant_acceleration', 'a_max': 0.0})}\n"
                         f"moving_target_ca_cd = {line(ca_cd)}\n"
+                        f"moving_target_cj = {line(ca_cd | {'target_model': 'constant_jerk'})}\n"
                         "[laws]")
     text = text.replace('fast = { observers = ["kalman_like", "moving_target"] }',
                         'fast = { observers = ["moving_target", "moving_target_ca", "moving_target_ca_noterm", '
-                        '"moving_target_ca_cd"] }')
+                        '"moving_target_ca_cd", "moving_target_cj"] }')
     text = text.replace('sliding_mode = { observers = ["differentiator"] }\n', "")
     path.write_text(text)
     ds = run_compare(path)
@@ -307,6 +334,12 @@ def test_circling_target_with_the_acceleration_model_is_not_held_within_5_m(tmp_
     cd = obs.index("moving_target_ca_cd")
     assert ds["summary_capture_failed"].values[cd] == 0.0 and ds["summary_failed"].values[cd] == 1.0
     assert err[cd] == pytest.approx(16.91, abs=0.05)
+    # the constant-jerk lift's Kalman filter (its defaults, the 10 m gate): every run holds the 5 % band
+    cj = obs.index("moving_target_cj")
+    assert ds["summary_failed"].values[cj] == 0.0 and ds["summary_diverged"].values[cj] == 0.0
+    assert err[cj] == pytest.approx(2.04, abs=0.02)
+    assert ds["summary_settle_time_median"].values[cj] == pytest.approx(342.0, abs=1.0)
+    assert ds["summary_saturated_fraction"].values[cj] == pytest.approx(0.0053, abs=0.0005)
     assert err[nt] == pytest.approx(18.7, abs=1.0)
     assert err[cv] == pytest.approx(39.1, abs=2.0)
     assert ds["summary_failed"].values[cv] == 1.0 and ds["summary_capture_failed"].values[cv] == 1.0

@@ -282,7 +282,7 @@ def test_the_constant_acceleration_model_has_the_minimal_11_states():
     assert mt.n_states(mt.MT_CA_BODY) == obs.size and mt.n_states(mt.MT_CV_WORLD) == 36
 
 
-@pytest.mark.parametrize("field, value", [("target_model", "constant_jerk"), ("frame", "sky"),
+@pytest.mark.parametrize("field, value", [("target_model", "constant_snap"), ("frame", "sky"),
                                           ("theta", 0.0), ("floor", -1.0), ("gate", "-1 m"),
                                           ("form", "discrete")])
 def test_bad_parameters_are_refused_naming_the_field(field, value):

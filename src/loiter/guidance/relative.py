@@ -127,7 +127,7 @@ def trusted_velocity(w1, w2, info, trust):
 
 def is_relative(ek):
     """Whether the observer ``ek`` estimates the target's motion (its laws fly relative to it)."""
-    return ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY
+    return ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY
 
 
 def relative_inputs(ek, ep, e, z2, z3):
@@ -149,7 +149,8 @@ def relative_output(ek, ep, e, lp, k, f, z1, t):
     if is_relative(ek):
         umax = lp[2]
         info = mt.velocity_information(ek, e)
-        acc = acceleration_term(e[3], e[4], e[5], e[6], ep[mt.P_WMAX], ep[mt.P_AMAX]) if ek == mt.MT_CA_BODY else 0.0
+        acc = (acceleration_term(e[3], e[4], e[5], e[6], ep[mt.P_WMAX], ep[mt.P_AMAX])
+               if ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY else 0.0)
         return min(max(f * k + acc + weave(ep, info, z1, t, umax), -umax), umax)
     return k
 
@@ -167,7 +168,7 @@ def factor_bound(ek, ep):
 @overload(factor_bound, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
 def _factor_bound(ek, ep):
     def impl(ek, ep):
-        if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
+        if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY:
             wm = ep[mt.P_WMAX]
             return (1.0 + wm) ** 3 / (1.0 - wm)
         return 1.0
@@ -178,7 +179,7 @@ def _factor_bound(ek, ep):
 @overload(is_relative, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
 def _is_relative(ek):
     def impl(ek):
-        return ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY
+        return ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY
 
     return impl
 
@@ -188,7 +189,19 @@ def _relative_inputs(ek, ep, e, z2, z3):
     """Compiled per state width: a state too short for a moving-target observer never needs the
     relative frame (``is_relative`` is false for every observer that fits it)."""
     width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
-    if width >= mt.n_total(11):
+    if width >= mt.n_total(15):
+        def impl(ek, ep, e, z2, z3):
+            if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY:
+                w1, w2 = e[3], e[4]
+                if ep[mt.P_TRUST] > 0.0:
+                    info = (K.velocity_information_kf_cj_body(e) if ek == mt.MT_CJ_BODY else
+                            K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY
+                            else K.velocity_information_cv_body(e))
+                    w1, w2 = trusted_velocity(w1, w2, info, ep[mt.P_TRUST])
+                xr, yr, _, f = relative_frame(z2, z3, w1, w2, ep[mt.P_WMAX])
+                return xr, yr, f
+            return z2, z3, 1.0
+    elif width >= mt.n_total(11):
         def impl(ek, ep, e, z2, z3):
             if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
                 w1, w2 = e[3], e[4]
@@ -218,8 +231,21 @@ def _relative_inputs(ek, ep, e, z2, z3):
 @overload(relative_output, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
 def _relative_output(ek, ep, e, lp, k, f, z1, t):
     width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
-    n_cv, n_ca = mt.n_total(7), mt.n_total(11)
-    if width >= n_ca:
+    n_cv, n_ca, n_cj = mt.n_total(7), mt.n_total(11), mt.n_total(15)
+    if width >= n_cj:
+        def impl(ek, ep, e, lp, k, f, z1, t):
+            if ek == mt.MT_CJ_BODY or ek == mt.MT_CA_BODY:
+                umax = lp[2]
+                info = (K.velocity_information_kf_cj_body(e) if ek == mt.MT_CJ_BODY
+                        else K.velocity_information_ca_body(e))
+                acc = acceleration_term(e[3], e[4], e[5], e[6], ep[mt.P_WMAX], ep[mt.P_AMAX])
+                return min(max(f * k + acc + weave(ep, info, z1, t, umax), -umax), umax)
+            if ek == mt.MT_CV_BODY:
+                umax = lp[2]
+                info = K.velocity_information_cv_body(e)
+                return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
+            return k
+    elif width >= n_ca:
         def impl(ek, ep, e, lp, k, f, z1, t):
             if ek == mt.MT_CA_BODY:
                 umax = lp[2]
@@ -262,8 +288,15 @@ def velocity_record(ek, e, ch, sh):
 def _velocity_record(ek, e, ch, sh):
     """Compiled per state width, as :func:`relative_output` (a narrower state holds no such observer)."""
     width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
-    n_cv, n_ca = mt.n_total(7), mt.n_total(11)
-    if width >= n_ca:
+    n_cv, n_ca, n_cj = mt.n_total(7), mt.n_total(11), mt.n_total(15)
+    if width >= n_cj:
+        def impl(ek, e, ch, sh):
+            if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY:
+                info = (K.velocity_information_kf_cj_body(e) if ek == mt.MT_CJ_BODY else
+                        K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY else K.velocity_information_cv_body(e))
+                return ch * e[3] - sh * e[4], sh * e[3] + ch * e[4], info
+            return math.nan, math.nan, math.nan
+    elif width >= n_ca:
         def impl(ek, e, ch, sh):
             if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
                 info = K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY else K.velocity_information_cv_body(e)

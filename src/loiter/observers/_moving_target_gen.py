@@ -9,9 +9,12 @@ matrix code it would allocate arrays in the engine's right-hand side, which is c
 reference counting and vectorised across runs. So the functions are generated as scalar code over
 tuples, the style of the other observers, from the table :data:`MODELS` below: the right-hand
 side, an LDLᵀ solve with the information matrix ``S`` (for the gain ``S⁻¹Cᵀ`` and the velocity's
-marginal information), the sample update of the continuous–discrete form and a stiffness bound.
+marginal information), the sample update of the continuous–discrete form and a stiffness bound; and,
+from :data:`COVARIANCE_MODELS`, the covariance-form Kalman filter with process noise (the
+constant-jerk lift).
 
-Run ``python -m loiter.observers._moving_target_gen`` after editing :data:`MODELS`; a test checks
+Run ``python -m loiter.observers._moving_target_gen`` after editing :data:`MODELS` or
+:data:`COVARIANCE_MODELS`; a test checks
 that the committed kernels are this generator's output.
 """
 
@@ -63,6 +66,28 @@ MODELS = {
               (8, 9, "3.0"), (8, 5, "-ch"), (8, 6, "-sh"),
               (9, 10, "1.0")],
         "b": [(1, "ch"), (2, "sh")],
+    },
+}
+
+#: the lifts flown by the covariance-form Kalman filter (continuous–discrete only), and the states
+#: that carry its process noise (white noise of intensity ``q`` on each)
+COVARIANCE_MODELS = {
+    # the constant-jerk lift, body frame: (ρ², d~, w~, a~, j~, m = d·w, q = |w|² - d·a,
+    # N = 3 w·a - d·j, g = 3|a|² + 4 w·j, s2 = a·j, s3 = |j|²); m' = e·w - q, q' = N - e·a,
+    # N' = g - e·j, g' = 10 s2, s2' = s3 (docs/theory.md §9.1); the noise drives the jerk
+    "cj_body": {
+        "n": 15, "vel": (3, 4), "noise": (7, 8),
+        "A": [(0, 1, "2.0"), (0, 9, "-2.0"),
+              (1, 2, "u"), (1, 3, "-1.0"), (2, 1, "-u"), (2, 4, "-1.0"),
+              (3, 4, "u"), (3, 5, "1.0"), (4, 3, "-u"), (4, 6, "1.0"),
+              (5, 6, "u"), (5, 7, "1.0"), (6, 5, "-u"), (6, 8, "1.0"),
+              (7, 8, "u"), (8, 7, "-u"),
+              (9, 3, "1.0"), (9, 10, "-1.0"),
+              (10, 11, "1.0"), (10, 5, "-1.0"),
+              (11, 12, "1.0"), (11, 7, "-1.0"),
+              (12, 13, "10.0"),
+              (13, 14, "1.0")],
+        "b": [(1, "1.0")],
     },
 }
 
@@ -235,8 +260,92 @@ def velocity_information_{name}(e):
     return "\n\n\n".join(out)
 
 
+def generate_covariance_model(name: str, spec: dict) -> str:
+    """The covariance-form continuous–discrete Kalman filter on a lift: prediction
+    ``ẑ' = A ẑ + b``, ``P' = A P + P Aᵀ + Q`` between samples (linear in ``P``, so not stiff at any
+    intensity ``q``), the update at a sample, the velocity's marginal information and a stiffness
+    bound. ``P`` sits where the information form keeps ``S`` (:func:`s_index`)."""
+    n = spec["n"]
+    A = spec["A"]
+    b = dict(spec["b"])
+    noise = set(spec["noise"])
+    rows: dict[int, list] = {}
+    for i, j, c in A:
+        rows.setdefault(i, []).append((j, c))
+    P = lambda i, j: f"e[{s_index(n, i, j)}]"  # noqa: E731
+    out = []
+
+    # --- prediction --------------------------------------------------------------------------------
+    lines = [f"@jit\ndef rates_kf_{name}(q, e, u):",
+             '    """``ẑ\' = A ẑ + b``, ``P\' = A P + P Aᵀ + Q`` (``Q``: ``q`` on the noise-driven states)."""']
+    dz = []
+    for i in range(n):
+        terms = [_mul(cf, f"e[{j}]") for j, cf in rows.get(i, [])]
+        if i in b:
+            terms.append(b[i] if b[i] == "1.0" else f"({b[i]})")
+        dz.append(_sum(terms))
+    dP = []
+    for i in range(n):
+        for j in range(i, n):
+            # (A P)_ij + (P Aᵀ)_ij = Σ_k A_ik P_kj + Σ_k P_ik A_jk
+            terms = [_mul(cf, P(k, j)) for k, cf in rows.get(i, [])]
+            terms += [_mul(cf, P(i, k)) for k, cf in rows.get(j, [])]
+            if i == j and i in noise:
+                terms.append("q")
+            dP.append(_sum(terms))
+    lines.append("    return (" + ",\n            ".join(dz + dP) + ",)")
+    out.append("\n".join(lines))
+
+    # --- the update at a sample ---------------------------------------------------------------------
+    lines = [f"@jit\ndef update_kf_{name}(e, s, r):",
+             '    """A sample ``s`` of the squared range with noise variance ``r``: ``K = P Cᵀ / (C P Cᵀ + r)``,',
+             '    ``ẑ⁺ = ẑ + K (s - ẑ1)``, ``P⁺ = P - K C P`` (written ``P_ij - P_i0 P_j0 / (P_00 + r)``, symmetric',
+             '    by construction; for the optimal gain it is also the Joseph form)."""',
+             f"    inv = 1.0 / ({P(0, 0)} + r)",
+             "    innov = s - e[0]"]
+    for i in range(n):
+        lines.append(f"    c{i} = {P(i, 0)}")
+    new = [f"e[{i}] + c{i} * inv * innov" for i in range(n)]
+    new += [f"{P(i, j)} - c{i} * c{j} * inv" for i in range(n) for j in range(i, n)]
+    lines.append("    return (" + ",\n            ".join(new) + ",)")
+    out.append("\n".join(lines))
+
+    # the state unchanged (a rejected sample), as a tuple from a tuple or an array
+    ntot = n + n * (n + 1) // 2
+    out.append(f"@jit\ndef held_kf_{name}(e):\n    \"\"\"``ẑ`` and ``P`` as they are.\"\"\"\n    return ("
+               + ", ".join(f"e[{m}]" for m in range(ntot)) + ",)")
+
+    # --- marginal information on the target velocity -----------------------------------------------------
+    v1, v2 = spec["vel"]
+    out.append(f'''@jit
+def velocity_information_kf_{name}(e):
+    """``λmin`` of the information on the target velocity with the other states marginalised out,
+    ``(P_ww)⁻¹``: ``1/λmax`` of the velocity block of ``P``."""
+    a = {P(v1, v1)}
+    bb = {P(v1, v2)}
+    d = {P(v2, v2)}
+    lam = 0.5 * (a + d) + math.sqrt(0.25 * (a - d) * (a - d) + bb * bb)
+    return 1.0 / lam''')
+
+    # --- stiffness bound -----------------------------------------------------------------------------------
+    rs = []
+    for i in range(n):
+        terms = [f"abs({cf})" if "u" in cf else f"{abs(float(cf))!r}" for _, cf in rows.get(i, [])]
+        rs.append(" + ".join(terms) if terms else "0.0")
+    lines = [f"@jit\ndef stiffness_kf_{name}(e, u):",
+             '    """A bound on ``|λ|`` of the prediction\'s Jacobian: ``‖A‖∞`` for ``ẑ`` and ``2‖A‖∞`` for ``P``',
+             '    (its eigenvalues are sums of two of ``A``\'s); the update at the samples is not integrated."""',
+             "    na = " + rs[0]]
+    for r in rs[1:]:
+        lines.append(f"    na = max(na, {r})")
+    lines.append("    return 2.0 * na")
+    out.append("\n".join(lines))
+    return "\n\n\n".join(out)
+
+
 def generate() -> str:
-    body = "\n\n\n".join(generate_model(name, spec) for name, spec in MODELS.items())
+    body = "\n\n\n".join([generate_model(name, spec) for name, spec in MODELS.items()]
+                          + [generate_covariance_model(name, spec) for name, spec in COVARIANCE_MODELS.items()])
     return HEADER + "\n\n" + body + "\n"
 
 

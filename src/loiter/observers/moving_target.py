@@ -55,26 +55,32 @@ import math
 from typing import Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from .._config import Frozen, Length
 from ..errors import ConfigError
 from .._jit import jit
 from ..units import Normalisation
 from . import _moving_target_kernels as K
-from ._moving_target_gen import MODELS, s_index
+from ._moving_target_gen import COVARIANCE_MODELS, MODELS, s_index
 from .base import N_PARAMS, floor_gain_bound
 
 #: observer kinds, one per (target model, frame): the state size follows the kind
-MT_CV_BODY, MT_CV_WORLD, MT_CA_BODY, MT_CA_WORLD = 40, 41, 42, 43
+MT_CV_BODY, MT_CV_WORLD, MT_CA_BODY, MT_CA_WORLD, MT_CJ_BODY = 40, 41, 42, 43, 44
 KINDS = {("constant_velocity", "body"): MT_CV_BODY, ("constant_velocity", "world"): MT_CV_WORLD,
-         ("constant_acceleration", "body"): MT_CA_BODY, ("constant_acceleration", "world"): MT_CA_WORLD}
-MODEL_OF_KIND = {MT_CV_BODY: "cv_body", MT_CV_WORLD: "cv_world", MT_CA_BODY: "ca_body", MT_CA_WORLD: "ca_world"}
+         ("constant_acceleration", "body"): MT_CA_BODY, ("constant_acceleration", "world"): MT_CA_WORLD,
+         ("constant_jerk", "body"): MT_CJ_BODY}
+MODEL_OF_KIND = {MT_CV_BODY: "cv_body", MT_CV_WORLD: "cv_world", MT_CA_BODY: "ca_body", MT_CA_WORLD: "ca_world",
+                 MT_CJ_BODY: "cj_body"}
 #: lifted states per target model
-N_LIFT = {"constant_velocity": 7, "constant_acceleration": 11}
+N_LIFT = {"constant_velocity": 7, "constant_acceleration": 11, "constant_jerk": 15}
 #: columns of the packed parameter row
 (P_THETA, P_FLOOR_RATE, P_CONTINUOUS, P_GATE, P_WEAVE_A, P_WEAVE_W, P_WEAVE_BELOW, P_WMAX, P_TRUST,
- P_AMAX) = range(10)
+ P_AMAX, P_QNOISE, P_RSTD) = range(12)
+#: the initial covariance of the constant-jerk filter, by lifted state (``r0``: the initial squared
+#: range's multiple): ρ², d~, w~, a~, j~, m, q, N, g, s2, s3
+CJ_P0 = ((1.0, 0.0), (0.0, 0.5), (0.0, 0.5), (0.1, 0.0), (0.1, 0.0), (0.01, 0.0), (0.01, 0.0), (1e-4, 0.0),
+         (1e-4, 0.0), (0.0, 0.1), (0.1, 0.0), (0.1, 0.0), (0.01, 0.0), (1e-4, 0.0), (1e-6, 0.0))
 
 
 def n_total(n: int) -> int:
@@ -85,7 +91,7 @@ def n_total(n: int) -> int:
 def lift_matrices(model: str, u: float = 0.0, theta: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """``A, b`` of a lift of :data:`loiter.observers._moving_target_gen.MODELS` (NumPy, for the
     floor's ``μ`` and for analysis) at turn rate ``u`` (body) or heading ``theta`` (world)."""
-    spec = MODELS[model]
+    spec = MODELS[model] if model in MODELS else COVARIANCE_MODELS[model]
     env = {"u": u, "ch": math.cos(theta), "sh": math.sin(theta)}
     A = np.zeros((spec["n"], spec["n"]))
     for i, j, c in spec["A"]:
@@ -108,8 +114,11 @@ class MovingTargetObserver(Frozen):
 
     Parameters (normalised units: time in R/v, lengths in loiter radii)
     -------------------------------------------------------------------
-    target_model : ``"constant_velocity"`` (7 lifted states) or ``"constant_acceleration"`` (11:
-        the minimal observable realisation of the 12-state lift).
+    target_model : ``"constant_velocity"`` (7 lifted states), ``"constant_acceleration"`` (11:
+        the minimal observable realisation of the 12-state lift) or ``"constant_jerk"`` (15: a
+        target whose acceleration turns, as on a circle; flown by a covariance-form Kalman filter
+        with process noise on the jerk, body frame and continuous–discrete form only, see
+        ``process_noise`` and ``range_std``; ``theta``, ``s0`` and ``floor`` do not apply to it).
     frame : ``"body"`` (needs the turn rate only) or ``"world"`` (needs the heading).
     form : ``"continuous"`` or ``"continuous_discrete"`` (update at the sensor's samples).
     theta : float > 0
@@ -131,17 +140,24 @@ class MovingTargetObserver(Frozen):
         The weave is flown while the velocity information is below this.
     a_max : float ≥ 0
         The largest target acceleration (normalised by ``v²/R``) the guidance acts on
-        (``constant_acceleration`` only, :func:`loiter.guidance.relative.acceleration_term`; 0: the
+        (``constant_acceleration`` and ``constant_jerk``, :func:`loiter.guidance.relative.acceleration_term`; 0: the
         estimated acceleration is not flown).
     velocity_trust : float ≥ 0
         The velocity information from which the guidance acts on the estimated target velocity in
         full; below it the estimate is scaled by ``info / velocity_trust`` (a poorly known velocity
         is flown as a fixed target, :func:`loiter.guidance.relative.trusted_velocity`; 0: always in
         full, plain certainty equivalence).
+    process_noise : float ≥ 0
+        ``constant_jerk`` only: the intensity of the white noise on the jerk (the snap), normalised
+        (``R²/(R/v)⁷`` per unit time: lengths in loiter radii, times in ``R/v``). The default,
+        3e-8, is about 3 time units times the square of the circling target's snap (docs/moving-target.md).
+    range_std : length > 0
+        ``constant_jerk`` only: the range noise the filter assumes [m] (its squared-range variance
+        ``4 ρ̂² σ² + 2 σ⁴``).
     """
 
     kind: Literal["moving_target"] = "moving_target"
-    target_model: Literal["constant_velocity", "constant_acceleration"] = "constant_velocity"
+    target_model: Literal["constant_velocity", "constant_acceleration", "constant_jerk"] = "constant_velocity"
     frame: Literal["body", "world"] = "body"
     form: Literal["continuous", "continuous_discrete"] = "continuous"
     theta: float = Field(0.5, gt=0.0, le=100.0, allow_inf_nan=False)
@@ -154,6 +170,24 @@ class MovingTargetObserver(Frozen):
     weave_below: float = Field(1.0, ge=0.0, allow_inf_nan=False)
     velocity_trust: float = Field(0.0, ge=0.0, allow_inf_nan=False)
     a_max: float = Field(0.1, ge=0.0, allow_inf_nan=False)
+    process_noise: float = Field(3e-8, ge=0.0, allow_inf_nan=False)
+    range_std: Length = Field(2.0, gt=0.0)
+
+    @model_validator(mode="after")
+    def _jerk_filter(self):
+        if self.target_model == "constant_jerk":
+            if self.frame != "body":
+                raise ValueError("frame: target_model = 'constant_jerk' is offered in the body frame only "
+                                 "(frame = 'body')")
+            if self.form != "continuous_discrete":
+                raise ValueError("form: target_model = 'constant_jerk' is a Kalman filter updated at the range "
+                                 "samples; it needs form = 'continuous_discrete'")
+        return self
+
+    @property
+    def covariance_form(self) -> bool:
+        """Whether this observer is the covariance-form Kalman filter (the constant-jerk lift)."""
+        return self.target_model == "constant_jerk"
 
 
     @property
@@ -203,6 +237,8 @@ class MovingTargetObserver(Frozen):
         p[P_WMAX] = self.w_max
         p[P_TRUST] = self.velocity_trust
         p[P_AMAX] = self.a_max
+        p[P_QNOISE] = self.process_noise
+        p[P_RSTD] = self.range_std / norm.length
         return self.code, p
 
     def initial_state(self, zhat0: np.ndarray, theta0: np.ndarray | float = 0.0) -> np.ndarray:
@@ -219,6 +255,10 @@ class MovingTargetObserver(Frozen):
             c, s = np.cos(theta0), np.sin(theta0)
             out[..., 1] = c * zhat0[..., 1] - s * zhat0[..., 2]
             out[..., 2] = s * zhat0[..., 1] + c * zhat0[..., 2]
+        if self.covariance_form:
+            for i, (c, per_r0) in enumerate(CJ_P0):
+                out[..., s_index(n, i, i)] = c + per_r0 * zhat0[..., 0]
+            return out
         for i in range(n):
             out[..., s_index(n, i, i)] = self.s0
         return out
@@ -235,7 +275,11 @@ class MovingTargetObserver(Frozen):
         for every input, but that bound (1000 at the default floor) is far above the gains flown;
         along the trajectory the engine evaluates :func:`local_stiffness` at every step and flags
         (then re-runs with a smaller step) a run whose gain grows out of RK4's region
-        (``step_unstable``), as for ``kalman_like`` without its floor."""
+        (``step_unstable``), as for ``kalman_like`` without its floor. The constant-jerk filter
+        integrates its prediction only (the update is at the samples): the eigenvalues of ``A`` and
+        of ``P' = AP + PAᵀ``, sums of two of them, ``0, ±i u, ±2i u``."""
+        if self.covariance_form:
+            return umax * np.array([0.0, 1j, -1j, 2j, -2j])
         A, _ = lift_matrices(self.model.replace("world", "body"), u=umax)
         na = float(np.abs(A).sum(axis=1).max())
         radius = na + 1.0 / self.s0
@@ -251,12 +295,15 @@ def n_states(kind):
         return 36
     if kind == MT_CA_BODY or kind == MT_CA_WORLD:
         return 78
+    if kind == MT_CJ_BODY:
+        return 136
     return 0
 
 
 @jit
 def is_moving_target(kind):
-    return kind == MT_CV_BODY or kind == MT_CV_WORLD or kind == MT_CA_BODY or kind == MT_CA_WORLD
+    return (kind == MT_CV_BODY or kind == MT_CV_WORLD or kind == MT_CA_BODY or kind == MT_CA_WORLD
+            or kind == MT_CJ_BODY)
 
 
 @jit
@@ -315,10 +362,29 @@ def update_ca(kind, p, e, s, wgt):
 
 
 @jit
+def rates_cj(p, e, u):
+    """The prediction of the constant-jerk filter (136 numbers): ``ẑ``, ``P``, the reject count."""
+    return K.rates_kf_cj_body(p[P_QNOISE], e, u) + (0.0,)
+
+
+@jit
+def update_cj(p, e, s):
+    """The constant-jerk filter's update at a sample ``s`` (a tuple of 136 numbers), behind the same
+    range gate as :func:`update_cv`; the squared range's noise variance from the assumed range
+    noise ``σ``: ``4 ρ̂² σ² + 2 σ⁴``."""
+    nrej = e[135]
+    if _gated(p, e, s, nrej):
+        return K.held_kf_cj_body(e) + (nrej + 1.0,)
+    sig2 = p[P_RSTD] * p[P_RSTD]
+    r = 4.0 * max(e[0], 0.0) * sig2 + 2.0 * sig2 * sig2
+    return K.update_kf_cj_body(e, s, r) + (0.0,)
+
+
+@jit
 def estimate(kind, e, ch, sh):
     """What the laws see: ``(ρ², x~, y~, w~1, w~2)``, the moving-frame estimate and the target's
     velocity in the drone's axes (the world form rotates its estimate by the heading ``ch, sh``)."""
-    if kind == MT_CV_BODY or kind == MT_CA_BODY:
+    if kind == MT_CV_BODY or kind == MT_CA_BODY or kind == MT_CJ_BODY:
         return e[0], e[1], e[2], e[3], e[4]
     return (e[0], ch * e[1] + sh * e[2], -sh * e[1] + ch * e[2], ch * e[3] + sh * e[4],
             -sh * e[3] + ch * e[4])
@@ -333,6 +399,8 @@ def velocity_information(kind, e):
         return K.velocity_information_cv_world(e)
     if kind == MT_CA_BODY:
         return K.velocity_information_ca_body(e)
+    if kind == MT_CJ_BODY:
+        return K.velocity_information_kf_cj_body(e)
     return K.velocity_information_ca_world(e)
 
 
@@ -348,6 +416,8 @@ def local_stiffness(kind, p, e, u, ch, sh):
         return K.stiffness_cv_world(th, g, e, u, ch, sh)
     if kind == MT_CA_BODY:
         return K.stiffness_ca_body(th, g, e, u, ch, sh)
+    if kind == MT_CJ_BODY:
+        return K.stiffness_kf_cj_body(e, u)
     return K.stiffness_ca_world(th, g, e, u, ch, sh)
 
 
@@ -374,6 +444,21 @@ def engine_stiffness_ca(p, e, u, t):
 
 
 @jit
+def engine_rates_cj(p, e, s, u, t):
+    return rates_cj(p, e, u)
+
+
+@jit
+def engine_stiffness_cj(p, e, u, t):
+    return K.stiffness_kf_cj_body(e, u)
+
+
+@jit
+def engine_update_cj(p, e, s, wgt):
+    return update_cj(p, e, s)
+
+
+@jit
 def engine_update_cv(p, e, s, wgt):
     return update_cv(MT_CV_BODY, p, e, s, wgt)
 
@@ -392,3 +477,5 @@ register(ObserverKind(MT_CV_BODY, "moving_target", n_total(7), engine_rates_cv, 
                       config=MovingTargetObserver, sample_update=engine_update_cv))
 register(ObserverKind(MT_CA_BODY, "moving_target_constant_acceleration", n_total(11), engine_rates_ca,
                       local_stiffness=engine_stiffness_ca, sample_update=engine_update_ca))
+register(ObserverKind(MT_CJ_BODY, "moving_target_constant_jerk", n_total(15), engine_rates_cj,
+                      local_stiffness=engine_stiffness_cj, sample_update=engine_update_cj))
