@@ -7,7 +7,10 @@ cores) for the same N starts and the same number of RK4 steps (the compare suite
 * ``moving_target_cv`` — a target moving at 0.3 of the airspeed, the moving-target observer on the
   7-state lift (36 observer states) and the fast law flown relative to the estimated target, the
   weave on (the compare suite's settings: ``src/loiter/suites/compare.toml``);
-* ``moving_target_ca`` — the same with the 11-state constant-acceleration lift (78 observer states).
+* ``moving_target_ca`` — the same with the 11-state constant-acceleration lift (78 observer states);
+* ``moving_target_cj`` — the same with the 15-state constant-jerk lift's Kalman filter (136 observer
+  states), which updates at range samples: a noise-free range sampled every 4 steps (the compare
+  suite's 10 Hz at its step), the others flying the exact range.
 
 The starts are the paper benchmark's distribution (``benchmarks/batch.py``), kept where both
 moving-target loops fly at the step itself (:func:`stable_starts`). The three take turns at every
@@ -47,12 +50,18 @@ OBSERVER = {"kind": "moving_target", "s0": 0.01, "weave_amplitude": 1.0, "weave_
 
 def moving_target_scenario(model: str, steps: int) -> loiter.Scenario:
     """Unit airspeed and turn radius (SI numbers are normalised ones), turn limit 1.83 loiter rates as
-    in the compare suite, a target at 0.3 of the airspeed, the fast law."""
+    in the compare suite, a target at 0.3 of the airspeed, the fast law; the constant-jerk filter
+    on a range sampled every 4 steps (continuous–discrete: it has no other form)."""
+    extra = {}
+    observer = {**OBSERVER, "target_model": model}
+    if model == "constant_jerk":
+        extra = {"sensor.kind": "squared_range", "sensor.rate": 1.0 / (4 * DT)}
+        observer["form"] = "continuous_discrete"
     return loiter.Scenario().replace(
         vehicle={"speed": 1.0, "turn_radius": 1.0 / 1.83},
         target={"kind": "constant_velocity", "velocity": [0.3, 0.0]},
-        observer={**OBSERVER, "target_model": model}, guidance={"law": "fast", "radius": 1.0},
-        **{"run.dt": DT, "run.horizon": DT * steps, "run.stride": steps})
+        observer=observer, guidance={"law": "fast", "radius": 1.0},
+        **{"run.dt": DT, "run.horizon": DT * steps, "run.stride": steps, **extra})
 
 
 def stable_starts(n: int, steps: int) -> tuple[np.ndarray, np.ndarray]:
@@ -78,7 +87,8 @@ def batches_at(xt0, yt0, steps: int) -> dict[str, Batch]:
     paper = paper_bench.scenario().replace(**{"run.dt": DT, "run.horizon": DT * steps, "run.stride": steps})
     return {"paper": Batch(paper, xt0, yt0),
             "moving_target_cv": Batch(moving_target_scenario("constant_velocity", steps), xt0, yt0),
-            "moving_target_ca": Batch(moving_target_scenario("constant_acceleration", steps), xt0, yt0)}
+            "moving_target_ca": Batch(moving_target_scenario("constant_acceleration", steps), xt0, yt0),
+            "moving_target_cj": Batch(moving_target_scenario("constant_jerk", steps), xt0, yt0)}
 
 
 def measure(n: int, steps: int, repeats: int) -> dict:

@@ -214,7 +214,8 @@ STRATEGIES: dict[type, st.SearchStrategy[dict]] = {
                                     "theta": number(0.1, 5.0), "s0": number(0.1, 5.0), "floor": number(0.0, 1.0),
                                     "gate": quantity("length", 0.0, 100.0), "w_max": number(0.05, 0.95),
                                     "weave_amplitude": number(0.0, 1.0), "weave_period": number(0.1, 10.0),
-                                    "weave_below": number(0.0, 10.0)}),
+                                    "weave_below": number(0.0, 10.0), "process_noise": number(0.0, 1e-6),
+                                    "range_std": quantity("length", 0.1, 10.0)}),
     O.EKFObserver: fields({"kind": constant("ekf")},
                           {"measurement_std": quantity("area", 1.0, 1e5), "measurement_period": quantity("time", 0.01, 10.0),
                            "process_std": number(0.0, 10.0), "initial_std": number(0.05, 2.0)}),
@@ -364,7 +365,7 @@ def scenario(draw) -> Scenario:
     try:
         return scenario_from_dict(data)
     except ConfigError as exc:  # the checks across sections may refuse a combination: only those
-        if str(exc).startswith(("guidance.radius (", "run.dt (")):
+        if str(exc).startswith(("guidance.radius (", "run.dt (", "observer.form: 'continuous_discrete' updates")):
             reject()
         raise
 

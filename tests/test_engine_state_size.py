@@ -27,14 +27,14 @@ def test_state_width_refuses_a_negative_size():
 
 
 def test_the_built_in_observers_share_the_width_of_fifteen():
-    # the fixed-target observers; the moving-target ones (36 and 78 states) have widths of their own
+    # the fixed-target observers; the moving-target ones (36, 78 and 136 states) have widths of their own
     from loiter.observers import moving_target
 
-    wide = {moving_target.MT_CV_BODY: 36, moving_target.MT_CA_BODY: 78}
+    wide = {moving_target.MT_CV_BODY: 36, moving_target.MT_CA_BODY: 78, moving_target.MT_CJ_BODY: 136}
     for o in observers.registered():
         assert engine.state_width(o.n_states) == (15 if o.kind not in wide else 6 + wide[o.kind]), o.name
     assert max(o.n_states for o in observers.registered() if o.kind not in wide) == 9
-    assert observers.max_states() == 78
+    assert observers.max_states() == 136
 
 
 _HELPERS = """

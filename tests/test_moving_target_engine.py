@@ -165,10 +165,10 @@ def test_the_kernel_speed_benchmark_keeps_its_json_contract():
     out = json.loads(subprocess.run([sys.executable, str(script), "--json", "--n", "4", "--steps", "20",
                                      "--repeats", "1"], capture_output=True, text=True, check=True,
                                     timeout=1800).stdout)
-    assert set(out["steps_per_s"]) == {"paper", "moving_target_cv", "moving_target_ca"}
+    assert set(out["steps_per_s"]) == {"paper", "moving_target_cv", "moving_target_ca", "moving_target_cj"}
     assert all(v > 0 for v in out["steps_per_s"].values())
     for k, f in out["fraction_of_paper_loop"].items():
         assert f == pytest.approx(out["steps_per_s"][k] / out["steps_per_s"]["paper"])
-    assert out["observer_states"] == {"paper": 3, "moving_target_cv": 36, "moving_target_ca": 78}
+    assert out["observer_states"] == {"paper": 3, "moving_target_cv": 36, "moving_target_ca": 78, "moving_target_cj": 136}
     assert set(out["runs_rerun_at_a_smaller_step"].values()) == {0} and 1 <= out["n"] <= 4
     assert out["info"]["cpu_model"] and len(out["info"]["load_average"]) == 3

@@ -293,6 +293,11 @@ def linearization(scenario: Scenario | None = None, *, guidance=None) -> Lineari
     sc = Scenario() if scenario is None else scenario
     if not isinstance(sc, Scenario):
         raise ConfigError(f"scenario: expected a loiter.Scenario, got {type(sc).__name__}")
+    if getattr(sc.observer, "form", "continuous") == "continuous_discrete":
+        raise ConfigError("observer.form: 'continuous_discrete' updates the observer at the range samples, a "
+                          "sampled-data loop that the Jacobian of the continuous right-hand side does not describe; "
+                          "linearise the continuous form (form = 'continuous'; target_model = 'constant_jerk' has "
+                          "none)")
     G = _Reduced(sc, guidance)
     q, residual = G.operating_point()
     A, err = _richardson(lambda x: G(x)[0], q)
