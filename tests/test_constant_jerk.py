@@ -161,3 +161,51 @@ def test_engine_and_solve_ivp_agree_on_the_constant_jerk_filter():
     b = final(loiter.simulate(sc, integrator="reference"))
     assert np.all(np.isfinite(a))
     assert np.max(np.abs(a - b) / (1.0 + np.abs(b))) < 1e-6
+
+
+def test_the_shipped_manoeuvring_suite_is_valid_and_named_by_the_cli():
+    """``loiter compare manoeuvring``: the shipped suite parses, every cell has the range sensor (the
+    constant-jerk filter has no continuous form), and the command resolves the name; an unknown
+    name lists the shipped suites in one line."""
+    from click.testing import CliRunner
+
+    from loiter.analysis.compare_suite import _load
+    from loiter.cli import main
+    from loiter.shipped import suite_path
+
+    suite, cells, _ = _load(suite_path("manoeuvring"))
+    assert {c.scenario for c in cells} == {"target-circle-0.2-sensor", "target-0.3-sensor", "range-sensor"}
+    assert all(not c.sc.sensor.continuous for c in cells)
+    assert {(c.law, c.observer) for c in cells} >= {("fast", "moving_target_cj"), ("sliding_mode", "differentiator")}
+    res = CliRunner().invoke(main, ["compare", "no-such-suite", "--quick"])
+    assert res.exit_code == 2 and "shipped: compare, compare-6dof, manoeuvring" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_the_manoeuvring_suite_at_full_size():
+    """docs/compare.md, "Targets that manoeuvre": ``loiter compare manoeuvring`` (32 starts a cell):
+    only the constant-jerk filter holds the circling target's 5 % band (every run, 2.04 m of steady
+    error), the 11-state model stays at 16.5 m, the main suite's constant-velocity observer at 60 m,
+    and the best range-only baseline at 17.8 m; on the straight and the fixed target the
+    constant-velocity observer is the better one."""
+    from loiter.analysis.compare import run_compare
+    from loiter.shipped import suite_path
+
+    ds = run_compare(suite_path("manoeuvring"), workers=2)
+    cell = {(str(s), str(o)): i for i, (s, o) in enumerate(zip(ds["scenario"].values, ds["observer"].values))}
+    # (fail 5 %, steady mean error [m], t50 [s] or None)
+    expected = {("target-circle-0.2-sensor", "differentiator"): (1.0, 17.8, None),
+                ("target-circle-0.2-sensor", "moving_target"): (1.0, 60.1, None),
+                ("target-circle-0.2-sensor", "moving_target_ca"): (1.0, 16.55, None),
+                ("target-circle-0.2-sensor", "moving_target_cj"): (0.0, 2.04, 342.0),
+                ("target-0.3-sensor", "moving_target"): (0.0, 0.196, 157.5),
+                ("target-0.3-sensor", "moving_target_cj"): (0.0, 0.886, 324.2),
+                ("range-sensor", "moving_target"): (0.0, 0.194, 156.7),
+                ("range-sensor", "moving_target_cj"): (0.0, 0.472, 249.6)}
+    for key, (fail, err, t50) in expected.items():
+        S = lambda f: float(ds[f"summary_{f}"].values[cell[key]])  # noqa: E731
+        assert S("failed") == fail, key
+        assert S("steady_mean_error") == pytest.approx(err, rel=0.01), key
+        if t50 is not None:
+            assert S("settle_time_median") == pytest.approx(t50, abs=0.5), key

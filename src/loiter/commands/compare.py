@@ -29,8 +29,9 @@ from ._common import OutDir, out_options, show_progress, verbosity_options, wrot
                                    "compare-6dof.{md,csv,nc,png} and parts/ of the finished flights).")
 @verbosity_options
 def command(suite_path, quick, vehicle, scenarios, workers, no_progress, out, force):
-    """Compare the paper's range-only method with the competing loiter laws on SUITE (a TOML file;
-    default: the compare.toml shipped with the package, src/loiter/suites/ in a source tree).
+    """Compare the paper's range-only method with the competing loiter laws on SUITE (a TOML file,
+    or the name of a shipped suite: compare, compare-6dof, manoeuvring; default: the compare.toml
+    shipped with the package, src/loiter/suites/ in a source tree).
 
     Flies every (scenario, law, observer) cell of the suite from the same seeded starts on the
     batch engine and tabulates, per cell: the fraction of runs that fail to stay within the
@@ -44,7 +45,10 @@ def command(suite_path, quick, vehicle, scenarios, workers, no_progress, out, fo
     the finished flights are kept in --out, and rerunning the same command into it resumes.
     """
     from ..analysis.compare import default_suite_path
+    from ..shipped import resolve
 
+    if suite_path is not None:  # a file, or the name of a shipped suite (manoeuvring, compare-6dof)
+        suite_path = resolve("suites", suite_path)
     six_dof = vehicle == "jsbsim" or (suite_path is not None and vehicle is None and _is_6dof(suite_path))
     if six_dof and scenarios:
         from ..errors import ConfigError
