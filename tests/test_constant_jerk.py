@@ -209,3 +209,18 @@ def test_the_manoeuvring_suite_at_full_size():
         assert S("steady_mean_error") == pytest.approx(err, rel=0.01), key
         if t50 is not None:
             assert S("settle_time_median") == pytest.approx(t50, abs=0.5), key
+
+
+@pytest.mark.slow
+def test_the_shipped_manoeuvring_target_scenario():
+    """``loiter simulate manoeuvring-target`` (docs/moving-target.md): one far start, the target
+    circling at 0.2 v, the noisy 10 Hz range: converged at the scenario's step, 352.1 s to the 5 %
+    band, 1.97 m of mean steady error."""
+    from loiter.scenario import load_scenario
+    from loiter.shipped import resolve_scenario
+
+    ds = loiter.simulate(load_scenario(resolve_scenario("manoeuvring-target")))
+    assert ds["status"].attrs["flag_meanings"].split()[int(ds["status"].values[0])] == "converged"
+    assert ds["dt_used"].values[0] == pytest.approx(0.025)
+    assert ds["settle_time"].values[0] == pytest.approx(352.1, abs=0.1)
+    assert ds["steady_mean_abs_radius_error"].values[0] == pytest.approx(1.97, abs=0.01)

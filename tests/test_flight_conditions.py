@@ -216,7 +216,13 @@ def test_imperial_units_are_converted():
     assert sc.run.horizon == pytest.approx(1200.0)
 
 
-@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.toml")), ids=lambda p: p.stem)
+#: shipped scenarios whose kernel is a compile of its own of a minute or more (the constant-jerk
+#: filter's 136 observer states): flown by the slow tests only
+SLOW_SCENARIOS = {"manoeuvring-target"}
+
+
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW_SCENARIOS else p
+                                  for p in sorted(SCENARIOS.glob("*.toml"))], ids=lambda p: p.stem)
 def test_shipped_scenarios_load_and_fly(path):
     sc = load_scenario(path).replace(**{"run.horizon": 60.0})
     ds = simulate(sc)

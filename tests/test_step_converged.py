@@ -146,8 +146,11 @@ def _papers_observer_exactly_measured(sc) -> bool:
 
 # --- simulate: the default and every shipped scenario ----------------------------------------------
 
-@pytest.mark.parametrize("path", [None] + SCENARIOS, ids=lambda p: "default" if p is None else p.stem)
+@pytest.mark.parametrize("path", [None] + [pytest.param(p, marks=pytest.mark.slow) if p.stem == "manoeuvring-target"
+                                          else p for p in SCENARIOS],
+                         ids=lambda p: "default" if p is None else p.stem)
 def test_simulate_default_and_every_shipped_scenario_is_step_converged(path, half_step):
+    # (manoeuvring-target: the constant-jerk filter's kernel, a compile of its own of a minute: slow)
     sc = HALE if path is None else load_scenario(path)
 
     def run():
