@@ -17,7 +17,7 @@ from loiter._config import build
 from loiter.errors import ConfigError
 from loiter.observers import _moving_target_kernels as K
 from loiter.observers import moving_target as mt
-from loiter.observers._moving_target_gen import s_index
+from test_moving_target_observer import pack_state, unpack_S
 
 N = 15
 
@@ -40,16 +40,11 @@ def lifted_rate(d, w, a, j, u):
 
 
 def pack(z, P):
-    e = np.zeros(mt.n_total(N))
-    e[:N] = z
-    for i in range(N):
-        for k in range(i, N):
-            e[s_index(N, i, k)] = P[i, k]
-    return e
+    return pack_state(z, P)  # P sits where the information form keeps S
 
 
 def unpack(e):
-    return np.array([[e[s_index(N, i, k)] for k in range(N)] for i in range(N)])
+    return unpack_S(e, N)
 
 
 def test_the_lift_is_exact_for_a_constant_jerk():

@@ -68,6 +68,12 @@ def test_fixed_kinds_kernel_flies_the_moving_target_observer_like_the_generic_on
     sc = scenario("constant_velocity", **{"initial.position": rng.uniform(-4, 4, (n, 2)).tolist(),
                                           "initial.heading": 30.0, "run.horizon": 20.0, "run.dt": 0.01,
                                           "run.stride": 100})
+    _same_on_both_kernels(sc, n)
+
+
+def _same_on_both_kernels(sc, n):
+    """The recordings, metrics and statuses of ``sc``'s ``n`` runs on the generic kernel, asserted
+    bitwise equal to the fixed-kinds kernel's and finite at the end."""
     pre = Prepared(sc)
     a = pre.args(pre.y0, np.arange(n))
     generic = _fly(engine.kernel(a.tk, a.ek, a.lk, 0, fixed_kinds=False, width=pre.width), a, n)
@@ -75,6 +81,7 @@ def test_fixed_kinds_kernel_flies_the_moving_target_observer_like_the_generic_on
     for x, y in zip(generic, fixed):
         assert np.array_equal(x, y, equal_nan=True)
     assert np.isfinite(generic[0][:, -1]).all()
+    return generic
 
 
 #: a noise-free sampled range for the continuous–discrete form: 10 samples per R/v (100 engine steps)
@@ -112,13 +119,7 @@ def test_fixed_kinds_kernel_flies_the_continuous_discrete_form_like_the_generic_
                                           "sensor.noise_std": 0.02, "sensor.latency": 1, "sensor.dropout": 0.1,
                                           "sensor.outlier_fraction": 0.05, "sensor.outlier_std": 1.0},
                   observer={"kind": "moving_target", "form": "continuous_discrete", "gate": 0.2})
-    pre = Prepared(sc)
-    a = pre.args(pre.y0, np.arange(n))
-    generic = _fly(engine.kernel(a.tk, a.ek, a.lk, 0, fixed_kinds=False, width=pre.width), a, n)
-    fixed = _fly(engine.kernel(a.tk, a.ek, a.lk, 0, fixed_kinds=True, width=pre.width), a, n)
-    for x, y in zip(generic, fixed):
-        assert np.array_equal(x, y, equal_nan=True)
-    assert np.isfinite(generic[0][:, -1]).all()
+    generic = _same_on_both_kernels(sc, n)
     assert generic[1][:, MET_OUTLIERS].sum() > 0  # the gate had outliers to reject
 
 
