@@ -150,7 +150,8 @@ class MovingTargetObserver(Frozen):
     process_noise : float ≥ 0
         ``constant_jerk`` only: the intensity of the white noise on the jerk (the snap), normalised
         (``R²/(R/v)⁷`` per unit time: lengths in loiter radii, times in ``R/v``). The default,
-        3e-8, is about 3 time units times the square of the circling target's snap (docs/moving-target.md).
+        3e-8, is of the order of the square of the snap of a target circling at 0.2 v on 2.5 R
+        (``v_T ω³ = 1.0e-4``) over a few time units (docs/theory.md §9.5).
     range_std : length > 0
         ``constant_jerk`` only: the range noise the filter assumes [m] (its squared-range variance
         ``4 ρ̂² σ² + 2 σ⁴``).
