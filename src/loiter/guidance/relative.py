@@ -35,6 +35,7 @@ while the mean course still closes on the target.
 
 from __future__ import annotations
 
+import functools
 import math
 
 from numba.core import types as nbtypes
@@ -150,7 +151,7 @@ def relative_output(ek, ep, e, lp, k, f, z1, t):
         umax = lp[2]
         info = mt.velocity_information(ek, e)
         acc = (acceleration_term(e[3], e[4], e[5], e[6], ep[mt.P_WMAX], ep[mt.P_AMAX])
-               if ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY else 0.0)
+               if _flies_acceleration(ek) else 0.0)
         return min(max(f * k + acc + weave(ep, info, z1, t, umax), -umax), umax)
     return k
 
@@ -184,40 +185,68 @@ def _is_relative(ek):
     return impl
 
 
+#: the body-frame moving-target observers, by lift: (kind, lifted states, the generated function of
+#: their velocity information) — what the compiled hooks below dispatch over, for the kinds whose
+#: state fits the width they are compiled for
+_BODY_KINDS = ((mt.MT_CV_BODY, 7, "velocity_information_cv_body"), (mt.MT_CA_BODY, 11, "velocity_information_ca_body"),
+               (mt.MT_CJ_BODY, 15, "velocity_information_kf_cj_body"))
+
+
+def _information(ek, e):
+    """:func:`loiter.observers.moving_target.velocity_information` of a body-frame moving-target
+    observer (NaN for any other)."""
+    return mt.velocity_information(ek, e) if is_relative(ek) else math.nan
+
+
+@functools.lru_cache(maxsize=None)
+def _information_for(width: int):
+    """:func:`_information` compiled for a state of ``width`` entries: a branch for each lift whose
+    observer fits it (the generated functions index the state statically)."""
+    lines = ["def impl(ek, e):"]
+    for kind, n, fn in _BODY_KINDS:
+        if mt.n_total(n) <= width:
+            lines.append(f"    if ek == {kind}:\n        return K.{fn}(e)")
+    lines.append("    return nan")
+    ns = {"K": K, "nan": math.nan}
+    exec(compile("\n".join(lines) + "\n", f"<loiter.guidance.relative._information[{width}]>", "exec"), ns)
+    return ns["impl"]
+
+
+@overload(_information, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
+def _information_compiled(ek, e):
+    return _information_for(len(e) if isinstance(e, nbtypes.BaseTuple) else 0)
+
+
+def _flies_acceleration(ek):
+    """Whether the command behind the observer ``ek`` carries the target acceleration's term (the
+    lifts that estimate an acceleration)."""
+    return ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY
+
+
+@overload(_flies_acceleration, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
+def _flies_acceleration_compiled(ek):
+    def impl(ek):
+        return ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY
+
+    return impl
+
+
+def _holds_a_moving_target_observer(e) -> bool:
+    """Whether a state ``e`` (a numba type) is wide enough for the smallest moving-target observer;
+    a narrower one never needs the relative frame (``is_relative`` is false for every observer
+    that fits it)."""
+    return isinstance(e, nbtypes.BaseTuple) and len(e) >= mt.n_total(_BODY_KINDS[0][1])
+
+
 @overload(relative_inputs, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
 def _relative_inputs(ek, ep, e, z2, z3):
-    """Compiled per state width: a state too short for a moving-target observer never needs the
-    relative frame (``is_relative`` is false for every observer that fits it)."""
-    width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
-    if width >= mt.n_total(15):
+    """Compiled per state width (:func:`_information`)."""
+    if _holds_a_moving_target_observer(e):
         def impl(ek, ep, e, z2, z3):
-            if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY:
+            if is_relative(ek):
                 w1, w2 = e[3], e[4]
                 if ep[mt.P_TRUST] > 0.0:
-                    info = (K.velocity_information_kf_cj_body(e) if ek == mt.MT_CJ_BODY else
-                            K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY
-                            else K.velocity_information_cv_body(e))
-                    w1, w2 = trusted_velocity(w1, w2, info, ep[mt.P_TRUST])
-                xr, yr, _, f = relative_frame(z2, z3, w1, w2, ep[mt.P_WMAX])
-                return xr, yr, f
-            return z2, z3, 1.0
-    elif width >= mt.n_total(11):
-        def impl(ek, ep, e, z2, z3):
-            if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
-                w1, w2 = e[3], e[4]
-                if ep[mt.P_TRUST] > 0.0:
-                    info = (K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY
-                            else K.velocity_information_cv_body(e))
-                    w1, w2 = trusted_velocity(w1, w2, info, ep[mt.P_TRUST])
-                xr, yr, _, f = relative_frame(z2, z3, w1, w2, ep[mt.P_WMAX])
-                return xr, yr, f
-            return z2, z3, 1.0
-    elif width >= mt.n_total(7):
-        def impl(ek, ep, e, z2, z3):
-            if ek == mt.MT_CV_BODY:
-                w1, w2 = e[3], e[4]
-                if ep[mt.P_TRUST] > 0.0:
-                    w1, w2 = trusted_velocity(w1, w2, K.velocity_information_cv_body(e), ep[mt.P_TRUST])
+                    w1, w2 = trusted_velocity(w1, w2, _information(ek, e), ep[mt.P_TRUST])
                 xr, yr, _, f = relative_frame(z2, z3, w1, w2, ep[mt.P_WMAX])
                 return xr, yr, f
             return z2, z3, 1.0
@@ -230,38 +259,15 @@ def _relative_inputs(ek, ep, e, z2, z3):
 
 @overload(relative_output, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
 def _relative_output(ek, ep, e, lp, k, f, z1, t):
-    width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
-    n_cv, n_ca, n_cj = mt.n_total(7), mt.n_total(11), mt.n_total(15)
-    if width >= n_cj:
+    """Compiled per state width (:func:`_information`)."""
+    if _holds_a_moving_target_observer(e):
         def impl(ek, ep, e, lp, k, f, z1, t):
-            if ek == mt.MT_CJ_BODY or ek == mt.MT_CA_BODY:
+            if is_relative(ek):
                 umax = lp[2]
-                info = (K.velocity_information_kf_cj_body(e) if ek == mt.MT_CJ_BODY
-                        else K.velocity_information_ca_body(e))
-                acc = acceleration_term(e[3], e[4], e[5], e[6], ep[mt.P_WMAX], ep[mt.P_AMAX])
-                return min(max(f * k + acc + weave(ep, info, z1, t, umax), -umax), umax)
-            if ek == mt.MT_CV_BODY:
-                umax = lp[2]
-                info = K.velocity_information_cv_body(e)
-                return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
-            return k
-    elif width >= n_ca:
-        def impl(ek, ep, e, lp, k, f, z1, t):
-            if ek == mt.MT_CA_BODY:
-                umax = lp[2]
-                info = K.velocity_information_ca_body(e)
-                acc = acceleration_term(e[3], e[4], e[5], e[6], ep[mt.P_WMAX], ep[mt.P_AMAX])
-                return min(max(f * k + acc + weave(ep, info, z1, t, umax), -umax), umax)
-            if ek == mt.MT_CV_BODY:
-                umax = lp[2]
-                info = K.velocity_information_cv_body(e)
-                return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
-            return k
-    elif width >= n_cv:
-        def impl(ek, ep, e, lp, k, f, z1, t):
-            if ek == mt.MT_CV_BODY:
-                umax = lp[2]
-                info = K.velocity_information_cv_body(e)
+                info = _information(ek, e)
+                if _flies_acceleration(ek):
+                    acc = acceleration_term(e[3], e[4], e[5], e[6], ep[mt.P_WMAX], ep[mt.P_AMAX])
+                    return min(max(f * k + acc + weave(ep, info, z1, t, umax), -umax), umax)
                 return min(max(f * k + weave(ep, info, z1, t, umax), -umax), umax)
             return k
     else:
@@ -287,25 +293,10 @@ def velocity_record(ek, e, ch, sh):
 @overload(velocity_record, jit_options={"_nrt": False, "forceinline": True, "error_model": "numpy"})
 def _velocity_record(ek, e, ch, sh):
     """Compiled per state width, as :func:`relative_output` (a narrower state holds no such observer)."""
-    width = len(e) if isinstance(e, nbtypes.BaseTuple) else 0
-    n_cv, n_ca, n_cj = mt.n_total(7), mt.n_total(11), mt.n_total(15)
-    if width >= n_cj:
+    if _holds_a_moving_target_observer(e):
         def impl(ek, e, ch, sh):
-            if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY or ek == mt.MT_CJ_BODY:
-                info = (K.velocity_information_kf_cj_body(e) if ek == mt.MT_CJ_BODY else
-                        K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY else K.velocity_information_cv_body(e))
-                return ch * e[3] - sh * e[4], sh * e[3] + ch * e[4], info
-            return math.nan, math.nan, math.nan
-    elif width >= n_ca:
-        def impl(ek, e, ch, sh):
-            if ek == mt.MT_CV_BODY or ek == mt.MT_CA_BODY:
-                info = K.velocity_information_ca_body(e) if ek == mt.MT_CA_BODY else K.velocity_information_cv_body(e)
-                return ch * e[3] - sh * e[4], sh * e[3] + ch * e[4], info
-            return math.nan, math.nan, math.nan
-    elif width >= n_cv:
-        def impl(ek, e, ch, sh):
-            if ek == mt.MT_CV_BODY:
-                return ch * e[3] - sh * e[4], sh * e[3] + ch * e[4], K.velocity_information_cv_body(e)
+            if is_relative(ek):
+                return ch * e[3] - sh * e[4], sh * e[3] + ch * e[4], _information(ek, e)
             return math.nan, math.nan, math.nan
     else:
         def impl(ek, e, ch, sh):
