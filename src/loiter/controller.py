@@ -250,10 +250,7 @@ class Controller:
                 self._start(t, s)
             self._s_held = s
             self._samples += 1
-            if observers.has_sample_update(self._ek):
-                ne = observers.n_states(self._ek)
-                e = self._y[engine.IE:engine.IE + ne]
-                e[:] = observers.sample_update(self._ek, self._ep, tuple(e), s, self._wgt)
+            observers.update_in_place(self._ek, self._ep, self._y[engine.IE:], s, self._wgt)
         else:
             self._missing += 1
         if not self._initialised:

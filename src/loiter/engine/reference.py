@@ -70,8 +70,8 @@ def run_reference(a: RunArgs, i: int, rtol=1e-10, atol=1e-12, method="DOP853", d
         if s0 % tick == 0:
             s_held, gx, gy, _, _, fresh = tick_update(k, t0, y, sp, tk, tp, wind, tick * dt, a.seed, run_id,
                                                       ring, ring_ok, s_held, gx, gy)
-            if fresh and observers.has_sample_update(ek):
-                y[IE:] = observers.sample_update(ek, ep, tuple(y[IE:]), s_held, tick * dt)
+            if fresh:
+                observers.update_in_place(ek, ep, y[IE:], s_held, tick * dt)
         if s0 % stride == 0:
             record(s0 // stride, t0, y)
         if s0 == n_steps:

@@ -33,7 +33,7 @@ from .._registry import DISPATCH_JIT_OPTIONS, Dispatch, Registry, config_field
 
 __all__ = ["N_PARAMS", "OBSERVERS", "ObserverKind", "max_states", "register", "registered", "STATE_FEEDBACK", "LUENBERGER", "LuenbergerObserver", "Observer",
            "StateFeedback", "derivative", "error_matrix", "estimate", "feeds_back_input", "has_sample_update",
-           "n_states", "rates", "sample_update", "stiffness",
+           "n_states", "rates", "sample_update", "stiffness", "update_in_place",
            "DIFFERENTIATOR", "SuperTwistingDifferentiator",
            "EKF", "EKFObserver", "KALMAN_LIKE", "KalmanLikeObserver", "MovingTargetObserver"]
 
@@ -172,6 +172,15 @@ def sample_update(kind, p, e, s, wgt):
     an update)."""
     width, kinds = _fits(len(e))
     return _DISPATCH["sample_update"].plain(width, kinds=kinds)(kind, p, e, s, wgt)
+
+
+def update_in_place(kind, p, e, s, wgt):
+    """:func:`sample_update` written into the array ``e`` (its first ``n_states(kind)`` entries),
+    for the paths that keep the state in an array (the reference path, the online controller);
+    nothing for an observer without an update."""
+    if has_sample_update(kind):
+        n = n_states(kind)
+        e[:n] = sample_update(kind, p, tuple(e[:n]), s, wgt)
 
 
 def derivative(kind, p, e, s, u, t, de):
